@@ -1,0 +1,1 @@
+"""The vehicle controller: models, OCP, collision potential, offline design, agent loop."""

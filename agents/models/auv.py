@@ -1,0 +1,57 @@
+"""Planar hovercraft / AUV [5.94], state z = (x, y, theta, xdot, ydot, thetadot), input (uR, uL).
+
+    m xddot     = -mu1 xdot + (uR + uL) cos theta
+    m yddot     = -mu1 ydot + (uR + uL) sin theta
+    I thetaddot = -mu2 thetadot + (uR - uL) r
+
+The thesis prints (uR + uL) in the yaw equation and r = 8.9; we use the
+thrust difference and r = 0.1 (METHOD.md 13, docs/decisions.md).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from agents.models.base import VehicleModel, discretise_rk4
+
+DEFAULTS = {"m": 0.75, "I": 0.00316, "mu1": 0.15, "mu2": 0.005, "r": 0.1,
+            "u_max": 6.0, "thetadot_max_deg": 57.0, "v_max": 80.0, "p_max": 1e4}
+
+
+def auv_rhs(m: float, inertia: float, mu1: float, mu2: float, r: float) -> ca.Function:
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 2)
+    th, xd, yd, thd = x[2], x[3], x[4], x[5]
+    thrust = u[0] + u[1]
+    rhs = ca.vertcat(
+        xd, yd, thd,
+        (-mu1 * xd + thrust * ca.cos(th)) / m,
+        (-mu1 * yd + thrust * ca.sin(th)) / m,
+        (-mu2 * thd + (u[0] - u[1]) * r) / inertia,
+    )
+    return ca.Function("auv_rhs", [x, u], [rhs])
+
+
+def auv(T: float = 0.1, **params) -> VehicleModel:
+    p = {**DEFAULTS, **params}
+    unknown = set(p) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"auv: unknown parameter(s) {sorted(unknown)} (allowed: {sorted(DEFAULTS)})")
+    rhs = auv_rhs(p["m"], p["I"], p["mu1"], p["mu2"], p["r"])
+    # The yaw mode has time constant I/mu2 but a stiff thrust response; two
+    # RK4 substeps keep the integration error far below the plant mismatch.
+    f = discretise_rk4(rhs, T, substeps=2)
+    x = ca.SX.sym("x", 6)
+    u = ca.SX.sym("u", 2)
+    wmax = np.deg2rad(p["thetadot_max_deg"])
+    big = p["p_max"]
+    return VehicleModel(
+        name="auv", T=T, n=6, m=2, f=f,
+        x_lower=np.array([-big, -big, -1e3, -p["v_max"], -p["v_max"], -wmax]),
+        x_upper=np.array([big, big, 1e3, p["v_max"], p["v_max"], wmax]),
+        u_lower=np.zeros(2), u_upper=np.full(2, p["u_max"]),
+        output=ca.Function("z", [x, u], [x]),
+        state_names=("x", "y", "theta", "xdot", "ydot", "thetadot"),
+        params=p,
+    )

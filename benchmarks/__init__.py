@@ -1,0 +1,1 @@
+"""Benchmarks run by `dnmpc bench ...`; latest results in benchmarks/results/."""

@@ -1,0 +1,1 @@
+"""The wire contract: packet schema, trajectory codecs, key expressions, Zenoh sessions."""

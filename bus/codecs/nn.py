@@ -1,0 +1,131 @@
+"""nn: the method's codec, a time-to-state network with H tanh units [5.19]-[5.20].
+
+    x(s) = W tanh(a s + b) + c,   s = time scaled to [-1, 1]
+
+The payload is the network's weights and biases (a, b in R^H, W in R^{n x H},
+c in R^n, float32), q = H (n + 2) + n numbers. The receiver evaluates the net
+at its own sample times; decoding is numpy only.
+
+Encoding trains the hidden layer (a, b) with torch L-BFGS under a fixed
+iteration budget, warm-started from the previous packet's hidden weights, and
+solves the output layer (W, c) in closed form at every step (variable
+projection): for fixed hidden weights the fit is a linear least-squares
+problem, so only 2H parameters are left to the gradient method. A cold L-BFGS
+fit of every weight took about 270 ms; this takes a few milliseconds (see
+benchmarks/results/codecs.json and docs/decisions.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bus.codecs.base import Codec, Trajectory, check_input, unit_time
+
+# Ridge on the output-layer normal equations: keeps them solvable when two
+# hidden units become collinear; small against the O(1) scaled data.
+RIDGE = 1e-9
+# L-BFGS iterations per packet. Measured (n=6, np=40, H=8, warm-started on
+# consecutive plans, 2 cores): 0 -> 4.8e-3 max position error in 0.08 ms,
+# 8 -> 2.2e-3 in 4.9 ms, 20 -> 1.3e-3 in 12.4 ms; each costs about 0.6 ms,
+# so 8 keeps the encode well inside a 0.1 s sampling period.
+DEFAULT_ITERATIONS = 8
+# Initial slope of the hidden units: with centres spread over [-1, 1] the
+# transitions overlap, so the cold basis already spans smooth curves.
+INITIAL_SLOPE = 2.5
+
+
+def initial_hidden(h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic cold start: H units with centres spread evenly over [-1, 1]."""
+    centres = np.linspace(-1.0, 1.0, h) if h > 1 else np.zeros(1)
+    a = np.full(h, INITIAL_SLOPE)
+    a[1::2] *= -1.0  # alternate orientation so the basis is not all increasing
+    return a, -a * centres
+
+
+def _features(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.tanh(np.outer(s, a) + b)
+
+
+def output_layer(s, xn, a, b) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares output layer for fixed hidden weights: returns W (n, H), c (n)."""
+    phi = np.hstack([_features(s, a, b), np.ones((s.size, 1))])
+    g = phi.T @ phi + RIDGE * np.eye(phi.shape[1])
+    sol = np.linalg.solve(g, phi.T @ xn)
+    return sol[:-1].T, sol[-1]
+
+
+def train_hidden(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Variable-projection L-BFGS on the hidden weights (torch, float64)."""
+    import torch  # only the encoding side of the nn codec needs torch
+
+    torch.set_num_threads(1)  # tiny tensors: threads only add overhead, and agents are many
+    h = a.size
+    S = torch.as_tensor(s, dtype=torch.float64)[:, None]
+    X = torch.as_tensor(xn, dtype=torch.float64)
+    ones = torch.ones((s.size, 1), dtype=torch.float64)
+    ridge = RIDGE * torch.eye(h + 1, dtype=torch.float64)
+    p = torch.tensor(np.concatenate([a, b]), dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS(
+        [p], lr=1.0, max_iter=iterations, line_search_fn="strong_wolfe",
+        tolerance_grad=1e-12, tolerance_change=1e-15, history_size=10,
+    )
+
+    def closure():
+        opt.zero_grad()
+        phi = torch.cat([torch.tanh(S * p[:h] + p[h:]), ones], dim=1)
+        w = torch.linalg.solve(phi.T @ phi + ridge, phi.T @ X)
+        loss = torch.mean((phi @ w - X) ** 2)
+        loss.backward()
+        return loss
+
+    start = p.detach().clone()
+    opt.step(closure)
+    q = p.detach().numpy()
+    if not np.all(np.isfinite(q)):  # a diverged line search keeps the start
+        q = start.numpy()
+    return q[:h].copy(), q[h:].copy()
+
+
+class NNCodec(Codec):
+    name = "nn"
+    codec_id = 4
+    default_param = 8
+    param_range = (1, 256)
+
+    def __init__(self, param: int, iterations: int = DEFAULT_ITERATIONS):
+        super().__init__(param)
+        self.iterations = iterations
+        self._warm: tuple[np.ndarray, np.ndarray] | None = None
+
+    def layout(self, np_, n):
+        h = self.param
+        return [("<f4", h), ("<f4", h), ("<f4", n * h), ("<f4", n)]
+
+    def encode(self, times, states):
+        t, x = check_input(times, states)
+        s = unit_time(t, t[0], t[-1])
+        mu = x.mean(axis=0)
+        scale = np.maximum(np.ptp(x, axis=0) / 2.0, 1e-9)
+        xn = (x - mu) / scale
+        a, b = self._warm if self._warm is not None else initial_hidden(self.param)
+        if self.iterations > 0:
+            a, b = train_hidden(s, xn, a, b, self.iterations)
+        # The receiver sees float32 hidden weights: fit the output layer to those.
+        a, b = a.astype(np.float32).astype(float), b.astype(np.float32).astype(float)
+        w, c = output_layer(s, xn, a, b)
+        self._warm = (a, b)
+        return self.pack(t.size, x.shape[1], a, b, w * scale[:, None], mu + scale * c)
+
+    def reset(self) -> None:
+        """Forget the warm start (e.g. after a jump in the plan)."""
+        self._warm = None
+
+    def _decode(self, parts, times, n):
+        a, b, w, c = parts
+        w = w.reshape(n, self.param)
+        t0, t1 = times[0], times[-1]
+
+        def fn(t):
+            return _features(unit_time(t, t0, t1), a, b) @ w.T + c
+
+        return Trajectory(fn, t0, t1, n)

@@ -1,0 +1,71 @@
+"""Every Zenoh key expression of a run, built here and nowhere else.
+
+    dnmpc/<run>/plan/<i>        raw packets published by agent i
+    dnmpc/<run>/deliver/<j>     packets the supervisor delivers to agent j
+    dnmpc/<run>/measure/<i>     measurements of agent i's state
+    dnmpc/<run>/control/<i>     controls agent i sends to the plant
+    dnmpc/<run>/clock           reference-clock beacons
+    dnmpc/<run>/alive/<role>/<i>  liveliness tokens (role: agent | supervisor)
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "dnmpc"
+_RUN = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+ROLES = ("agent", "supervisor", "bench")
+
+
+class RunKeys:
+    """Key expressions of one run; ``run`` is a plain name (letters, digits, ``_.-``)."""
+
+    def __init__(self, run: str):
+        if not _RUN.match(run):
+            raise ValueError(f"run: {run!r} must be 1-64 characters of letters, digits, '_', '.', '-'")
+        self.run = run
+        self.prefix = f"{ROOT}/{run}"
+
+    @staticmethod
+    def _id(i: int) -> int:
+        if not isinstance(i, int) or isinstance(i, bool) or i < 0:
+            raise ValueError(f"agent id: expected a non-negative integer, got {i!r}")
+        return i
+
+    def plan(self, i: int) -> str:
+        return f"{self.prefix}/plan/{self._id(i)}"
+
+    def plans(self) -> str:
+        return f"{self.prefix}/plan/*"
+
+    def deliver(self, j: int) -> str:
+        return f"{self.prefix}/deliver/{self._id(j)}"
+
+    def measure(self, i: int) -> str:
+        return f"{self.prefix}/measure/{self._id(i)}"
+
+    def control(self, i: int) -> str:
+        return f"{self.prefix}/control/{self._id(i)}"
+
+    def controls(self) -> str:
+        return f"{self.prefix}/control/*"
+
+    def clock(self) -> str:
+        return f"{self.prefix}/clock"
+
+    def alive(self, role: str, i: int = 0) -> str:
+        if role not in ROLES:
+            raise ValueError(f"role: {role!r} not in {ROLES}")
+        return f"{self.prefix}/alive/{role}/{self._id(i)}"
+
+    def alive_all(self) -> str:
+        return f"{self.prefix}/alive/**"
+
+    def parse_id(self, key: str) -> int:
+        """The trailing agent id of a key of this run (``.../plan/3`` -> 3)."""
+        if not key.startswith(self.prefix + "/"):
+            raise ValueError(f"key {key!r} is not of run {self.run!r}")
+        tail = key.rsplit("/", 1)[-1]
+        if not tail.isdigit():
+            raise ValueError(f"key {key!r} does not end in an agent id")
+        return int(tail)

@@ -1,0 +1,245 @@
+"""Packet schema v1: the wire contract between agents (Table 5.1 of METHOD.md).
+
+Frame layout (all integers big-endian)::
+
+    b"DN" | version u8 | flags u8 | msgpack body | [HMAC-SHA256 32 B] | CRC32 u32
+
+The CRC covers everything before it and detects transport corruption; the
+optional HMAC (flag ``SIGNED``) covers header and body and authenticates the
+sender with a fleet key, so a process without the key cannot inject plans.
+
+The body is a msgpack array (positions, not names, keep packets small)::
+
+    [agent_id, seq, plan, relay, goals]
+    plan  = [stamp, T, np, n, codec_id, codec_param, payload]
+    relay = nil | [origin, hops, plan]        # leader plan relayed over hops
+    goals = nil | [waypoints, formation]      # lists of float rows
+
+``decode_packet`` raises only :class:`PacketError` for bad input, whatever the
+input is; it checks version, integrity, signature, structure, sizes,
+finiteness and that the codec payload has the size its codec expects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import math
+import struct
+import zlib
+from dataclasses import dataclass
+
+import msgpack
+import numpy as np
+
+from bus.codecs import CodecError, codec_by_id
+
+MAGIC = b"DN"
+SCHEMA_VERSION = 1
+SUPPORTED_VERSIONS = frozenset({1})
+FLAG_SIGNED = 0x01
+_HEADER = struct.Struct(">2sBB")
+_CRC = struct.Struct(">I")
+MAC_BYTES = 32
+
+# Sanity limits: a packet outside them is malformed, not merely large.
+MAX_HORIZON = 10_000
+MAX_STATE_DIM = 64
+MAX_AGENT_ID = 2**31 - 1
+MAX_HOPS = 64
+MAX_GOAL_ROWS = 1024
+MAX_FRAME_BYTES = 1 << 20
+
+
+class PacketError(ValueError):
+    """A received frame is not a valid packet; the message names the field at fault."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A compressed planned state trajectory: np samples of n states.
+
+    Sample k is at sender local time ``stamp + k * T`` [5.21].
+    """
+
+    stamp: float
+    T: float
+    np: int
+    n: int
+    codec_id: int
+    codec_param: int
+    payload: bytes
+
+    def sample_times(self) -> np.ndarray:
+        return self.stamp + self.T * np.arange(self.np)
+
+
+@dataclass(frozen=True)
+class Relay:
+    """The leader's plan as relayed by an intermediate agent (two-hop delays add up)."""
+
+    origin: int
+    hops: int
+    plan: Plan
+
+
+@dataclass(frozen=True)
+class Goals:
+    """Cooperation goals a leader may broadcast: way-points and formation geometry."""
+
+    waypoints: tuple[tuple[float, ...], ...] = ()
+    formation: tuple[tuple[float, ...], ...] = ()
+
+
+@dataclass(frozen=True)
+class Packet:
+    """Table 5.1: identity, sequence number, own plan, optional relay and goals."""
+
+    agent_id: int
+    seq: int
+    plan: Plan
+    relay: Relay | None = None
+    goals: Goals | None = None
+
+
+def _plan_body(p: Plan) -> list:
+    return [float(p.stamp), float(p.T), p.np, p.n, p.codec_id, p.codec_param, bytes(p.payload)]
+
+
+def encode_packet(pkt: Packet, *, key: bytes | None = None) -> bytes:
+    """Serialise ``pkt``; sign it with HMAC-SHA256 when ``key`` is given."""
+    relay = None
+    if pkt.relay is not None:
+        relay = [pkt.relay.origin, pkt.relay.hops, _plan_body(pkt.relay.plan)]
+    goals = None
+    if pkt.goals is not None:
+        goals = [
+            [[float(v) for v in row] for row in pkt.goals.waypoints],
+            [[float(v) for v in row] for row in pkt.goals.formation],
+        ]
+    body = msgpack.packb([pkt.agent_id, pkt.seq, _plan_body(pkt.plan), relay, goals])
+    flags = FLAG_SIGNED if key else 0
+    frame = _HEADER.pack(MAGIC, SCHEMA_VERSION, flags) + body
+    if key:
+        frame += hmac.new(key, frame, hashlib.sha256).digest()
+    return frame + _CRC.pack(zlib.crc32(frame))
+
+
+def decode_packet(data: bytes, *, key: bytes | None = None) -> Packet:
+    """Parse and validate a frame. With ``key``, only frames signed with it are accepted.
+
+    Without a key the signature of a signed frame is not checked (the receiver
+    has nothing to check it with); integrity is still checked by the CRC.
+    """
+    try:
+        return _decode(bytes(data), key)
+    except PacketError:
+        raise
+    except Exception as exc:  # anything else about bad input is still a bad packet
+        raise PacketError(f"malformed packet: {type(exc).__name__}: {exc}") from exc
+
+
+def _decode(data: bytes, key: bytes | None) -> Packet:
+    if len(data) > MAX_FRAME_BYTES:
+        raise PacketError(f"frame: {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
+    if len(data) < _HEADER.size + _CRC.size:
+        raise PacketError(f"frame: truncated ({len(data)} bytes)")
+    magic, version, flags = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise PacketError(f"frame: bad magic {magic!r}")
+    if version not in SUPPORTED_VERSIONS:
+        raise PacketError(f"version: {version} not supported (supported: {sorted(SUPPORTED_VERSIONS)})")
+    if flags & ~FLAG_SIGNED:
+        raise PacketError(f"flags: unknown bits 0x{flags:02x}")
+    (crc,) = _CRC.unpack_from(data, len(data) - _CRC.size)
+    frame = data[: -_CRC.size]
+    if zlib.crc32(frame) != crc:
+        raise PacketError("crc32: integrity check failed")
+    signed = bool(flags & FLAG_SIGNED)
+    if signed:
+        if len(frame) < _HEADER.size + MAC_BYTES:
+            raise PacketError("hmac: truncated signature")
+        frame, mac = frame[:-MAC_BYTES], frame[-MAC_BYTES:]
+        if key and not hmac.compare_digest(mac, hmac.new(key, frame, hashlib.sha256).digest()):
+            raise PacketError("hmac: signature does not match the fleet key")
+    elif key:
+        raise PacketError("hmac: unsigned packet where a fleet key is required")
+    body = msgpack.unpackb(frame[_HEADER.size :], raw=False, strict_map_key=True)
+    if not isinstance(body, list) or len(body) != 5:
+        raise PacketError("body: expected an array of 5 fields")
+    agent_id, seq, plan, relay, goals = body
+    pkt = Packet(
+        agent_id=_int("agent_id", agent_id, 0, MAX_AGENT_ID),
+        seq=_int("seq", seq, 0, 2**63 - 1),
+        plan=_plan("plan", plan),
+        relay=None if relay is None else _relay(relay),
+        goals=None if goals is None else _goals(goals),
+    )
+    return pkt
+
+
+def _int(field: str, v, lo: int, hi: int) -> int:
+    if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+        raise PacketError(f"{field}: expected an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+def _float(field: str, v) -> float:
+    if not isinstance(v, float | int) or isinstance(v, bool):
+        raise PacketError(f"{field}: expected a number, got {type(v).__name__}")
+    if not math.isfinite(v):
+        raise PacketError(f"{field}: not finite ({v!r})")
+    return float(v)
+
+
+def _plan(field: str, v) -> Plan:
+    if not isinstance(v, list) or len(v) != 7:
+        raise PacketError(f"{field}: expected an array of 7 fields")
+    stamp, T, n_samples, n, codec_id, codec_param, payload = v
+    T = _float(f"{field}.T", T)
+    if T <= 0:
+        raise PacketError(f"{field}.T: sampling time must be positive, got {T}")
+    plan = Plan(
+        stamp=_float(f"{field}.stamp", stamp),
+        T=T,
+        np=_int(f"{field}.np", n_samples, 1, MAX_HORIZON),
+        n=_int(f"{field}.n", n, 1, MAX_STATE_DIM),
+        codec_id=_int(f"{field}.codec_id", codec_id, 0, 255),
+        codec_param=_int(f"{field}.codec_param", codec_param, 0, 65535),
+        payload=payload,
+    )
+    if not isinstance(payload, bytes):
+        raise PacketError(f"{field}.payload: expected bytes, got {type(payload).__name__}")
+    try:
+        codec = codec_by_id(plan.codec_id, plan.codec_param)
+        codec.check_payload(payload, plan.np, plan.n)
+    except CodecError as exc:
+        raise PacketError(f"{field}.payload: {exc}") from exc
+    return plan
+
+
+def _relay(v) -> Relay:
+    if not isinstance(v, list) or len(v) != 3:
+        raise PacketError("relay: expected an array of 3 fields")
+    return Relay(
+        origin=_int("relay.origin", v[0], 0, MAX_AGENT_ID),
+        hops=_int("relay.hops", v[1], 1, MAX_HOPS),
+        plan=_plan("relay.plan", v[2]),
+    )
+
+
+def _rows(field: str, v) -> tuple[tuple[float, ...], ...]:
+    if not isinstance(v, list) or len(v) > MAX_GOAL_ROWS:
+        raise PacketError(f"{field}: expected an array of at most {MAX_GOAL_ROWS} rows")
+    rows = []
+    for i, row in enumerate(v):
+        if not isinstance(row, list) or not 1 <= len(row) <= MAX_STATE_DIM:
+            raise PacketError(f"{field}[{i}]: expected a row of 1..{MAX_STATE_DIM} numbers")
+        rows.append(tuple(_float(f"{field}[{i}]", x) for x in row))
+    return tuple(rows)
+
+
+def _goals(v) -> Goals:
+    if not isinstance(v, list) or len(v) != 2:
+        raise PacketError("goals: expected an array of 2 fields")
+    return Goals(waypoints=_rows("goals.waypoints", v[0]), formation=_rows("goals.formation", v[1]))

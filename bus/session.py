@@ -1,0 +1,94 @@
+"""Zenoh sessions from a small config: loopback by default, multicast scouting off.
+
+Received samples go through an :class:`Inbox`: the Zenoh callback only puts
+(key, bytes) on a queue, and the caller's worker takes them with a timeout,
+so no heavy work runs inside a Zenoh callback and no wait can hang forever.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class Mode(StrEnum):
+    peer = "peer"
+    client = "client"
+    router = "router"
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    mode: Mode = Mode.peer
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def to_zenoh(self) -> zenoh.Config:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(str(self.mode)))
+        conf.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        conf.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        # The default scouting delay adds 0.5 s to opening a session.
+        conf.insert_json5("scouting/delay", "0")
+        for key, value in self.extra.items():
+            conf.insert_json5(key, json.dumps(value))
+        return conf
+
+
+def listener(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
+    """The session others connect to (the supervisor's, or a benchmark's server)."""
+    return SessionConfig(mode=Mode.peer, listen=(endpoint,))
+
+
+def connector(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
+    """A session that connects to ``endpoint`` (an agent's)."""
+    return SessionConfig(mode=Mode.client, connect=(endpoint,))
+
+
+def open_session(config: SessionConfig) -> zenoh.Session:
+    """Open a session; use it as a context manager so it is closed."""
+    return zenoh.open(config.to_zenoh())
+
+
+class Inbox:
+    """Samples of one key expression, queued by the Zenoh thread for the caller's thread."""
+
+    def __init__(self, session: zenoh.Session, key: str):
+        self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+        put = self._queue.put
+        self._sub = session.declare_subscriber(
+            key, lambda sample: put((str(sample.key_expr), sample.payload.to_bytes()))
+        )
+
+    def get(self, timeout: float | None = None) -> tuple[str, bytes] | None:
+        """The next (key, payload), or None when ``timeout`` passes first."""
+        try:
+            return self._queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def drain(self) -> list[tuple[str, bytes]]:
+        """Everything queued now, oldest first, without waiting."""
+        out = []
+        while True:
+            try:
+                out.append(self._queue.get_nowait())
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    """A publisher that blocks rather than drops when the network is congested."""
+    return session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)

@@ -1,0 +1,1 @@
+"""Plant simulation, network emulator, reference clock, scenarios, launcher, recorder, reports, CLI."""

@@ -1,0 +1,135 @@
+"""Codec round trips within stated error bounds, and resampling at other times."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bus.codecs import CodecError, codec_by_id, codec_from_spec, codec_names
+
+# Error bounds, relative to each state's range over the horizon (ptp) or, for
+# formats whose rounding scales with magnitude, to its largest |value|:
+F32_REL = 2.0**-23 * 4  # float32 rounding of values and of O(1)-conditioned products
+F16_REL = 2.0**-11  # float16 half-ulp of offsets no larger than the range
+CHEB_REL = 1e-5  # float32 coefficients of an exact polynomial fit, times |x|max
+NN_REL = 5e-3  # nn:8 on cubic trajectories: measured worst 1.1e-3 over 300 random cases
+
+
+def cubic_trajectory(draw_np, n, T, t0, coef, offset):
+    t = t0 + T * np.arange(draw_np)
+    s = np.linspace(-1.0, 1.0, draw_np)
+    return t, np.vander(s, 4) @ coef + offset
+
+
+trajectories = st.builds(
+    lambda np_, n, T, t0, seed: (np_, n, T, t0, np.random.default_rng(seed)),
+    st.integers(9, 60), st.integers(1, 8), st.floats(0.01, 1.0), st.floats(-1e3, 1e3),
+    st.integers(0, 2**32 - 1),
+)
+
+
+def sample(draw):
+    np_, n, T, t0, rng = draw
+    coef = rng.normal(0, 10, (4, n))
+    offset = rng.normal(0, 100, n)
+    return cubic_trajectory(np_, n, T, t0, coef, offset)
+
+
+def bound(spec: str, x: np.ndarray) -> np.ndarray:
+    ptp = np.ptp(x, axis=0)
+    big = np.max(np.abs(x), axis=0)
+    return {
+        "raw64": 0.0 * big,
+        "raw32": F32_REL * big,
+        "f16": F16_REL * ptp + 1e-12,
+        "cheb:7": CHEB_REL * big,
+        "cheb:3": CHEB_REL * big,
+        "nn:8": NN_REL * ptp + F32_REL * big,
+    }[spec]
+
+
+@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:3", "cheb:7", "nn:8"])
+@settings(max_examples=40, deadline=None)
+@given(draw=trajectories)
+def test_round_trip_within_bound(spec, draw):
+    t, x = sample(draw)
+    codec = codec_from_spec(spec)
+    payload = codec.encode(t, x)
+    assert len(payload) == codec.payload_size(len(t), x.shape[1])
+    got = codec.decode(payload, t, x.shape[1])(t)
+    assert got.shape == x.shape
+    assert np.all(np.abs(got - x) <= bound(spec, x))
+
+
+@pytest.mark.parametrize("spec", ["cheb:3", "nn:8"])
+def test_resampled_at_receiver_grid(spec):
+    """A receiver with T=0.07, Np=30 evaluates a T=0.1, Np=40 plan at its own instants."""
+    t = 5.0 + 0.1 * np.arange(40)
+    truth = lambda tt: np.column_stack([2.0 * tt + 3.0, np.sin(0.3 * tt), 0.01 * tt**3])  # noqa: E731
+    codec = codec_from_spec(spec)
+    traj = codec.decode(codec.encode(t, truth(t)), t, 3)
+    mine = 5.23 + 0.07 * np.arange(30)  # inside the sender's span [5.0, 8.9]
+    err = np.abs(traj(mine) - truth(mine))
+    scale = np.ptp(truth(t), axis=0)
+    tol = {"cheb:3": 2e-3, "nn:8": NN_REL}[spec]  # sin(0.3 t) is not a cubic: cheb:3 truncation 1e-3
+    assert np.all(err <= tol * scale)
+    assert traj.t_start == pytest.approx(5.0) and traj.t_end == pytest.approx(8.9)
+
+
+def test_linear_interpolation_between_samples():
+    """raw codecs interpolate linearly: exact on a straight line at any time inside the span."""
+    t = np.arange(10) * 0.1
+    x = np.column_stack([3.0 * t - 1.0, -t])
+    traj = codec_from_spec("raw64").decode(codec_from_spec("raw64").encode(t, x), t, 2)
+    q = np.array([0.05, 0.333, 0.8999])
+    np.testing.assert_allclose(traj(q), np.column_stack([3 * q - 1, -q]), atol=1e-12)
+
+
+def test_f16_keeps_precision_far_from_origin():
+    t = np.arange(40) * 0.1
+    x = np.column_stack([1e5 + 2.0 * t, -3e4 + t])
+    codec = codec_from_spec("f16")
+    got = codec.decode(codec.encode(t, x), t, 2)(t)
+    assert np.max(np.abs(got - x)) <= F16_REL * 8.0  # range of the offsets, not 1e5
+
+
+def test_nn_warm_start_does_not_lose_accuracy():
+    """Consecutive shifted plans, warm-started: each stays within the cold fit's bound."""
+    codec = codec_from_spec("nn:8")
+    T = 0.1
+    full_t = T * np.arange(80)
+    full_x = np.column_stack([np.cos(0.2 * full_t) * 10, np.sin(0.2 * full_t) * 10, 0.2 * full_t])
+    for k in range(20):
+        t, x = full_t[k : k + 40], full_x[k : k + 40]
+        got = codec.decode(codec.encode(t, x), t, 3)(t)
+        assert np.all(np.abs(got - x) <= NN_REL * np.ptp(x, axis=0))
+
+
+def test_bad_input_and_specs_raise_codec_error():
+    with pytest.raises(CodecError, match="unknown 'zip'"):
+        codec_from_spec("zip")
+    with pytest.raises(CodecError, match="must be an integer"):
+        codec_from_spec("cheb:x")
+    with pytest.raises(CodecError, match="parameter must be in"):
+        codec_from_spec("nn:0")
+    with pytest.raises(CodecError, match="strictly increasing"):
+        codec_from_spec("raw64").encode([0.0, 0.0], np.zeros((2, 1)))
+    with pytest.raises(CodecError, match="finite"):
+        codec_from_spec("raw64").encode([0.0, 1.0], np.array([[0.0], [np.nan]]))
+    with pytest.raises(CodecError, match="at least 8 samples"):
+        codec_from_spec("cheb:7").encode(np.arange(5.0), np.zeros((5, 1)))
+    with pytest.raises(CodecError, match="out of range"):
+        codec_from_spec("f16").encode([0.0, 1.0], np.array([[0.0], [1e6]]))
+    with pytest.raises(CodecError, match="unknown codec id"):
+        codec_by_id(99, 0)
+
+
+def test_registry_ids_unique_and_round_trip():
+    ids = set()
+    for name in codec_names():
+        c = codec_from_spec(name)
+        ids.add(c.codec_id)
+        assert codec_by_id(c.codec_id, c.param).spec == c.spec
+    assert len(ids) == len(codec_names())

@@ -1,0 +1,182 @@
+"""Packet schema v1: round trips, shipped vectors, and corruption always raising PacketError."""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bus.codecs import codec_by_id, codec_from_spec
+from bus.packet import (
+    FLAG_SIGNED,
+    MAGIC,
+    Goals,
+    Packet,
+    PacketError,
+    Plan,
+    Relay,
+    decode_packet,
+    encode_packet,
+)
+
+VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
+KEY = (VECTORS / "KEY").read_bytes()
+
+
+def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
+    t = 10.0 + 0.1 * np.arange(np_)
+    x = np.column_stack([np.sin(0.1 * t * (k + 1)) * (k + 1) for k in range(n)])
+    codec = codec_from_spec(spec)
+    plan = Plan(stamp=float(t[0]), T=0.1, np=np_, n=n, codec_id=codec.codec_id,
+                codec_param=codec.param, payload=codec.encode(t, x))
+    return Packet(
+        agent_id=2, seq=41, plan=plan,
+        relay=Relay(origin=1, hops=2, plan=plan) if relay else None,
+        goals=Goals(waypoints=((0.0, 0.0), (50.0, 0.0)), formation=((0.0, 0.0), (-10.0, 5.0)))
+        if goals else None,
+    )
+
+
+@pytest.mark.parametrize("key", [None, KEY])
+@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", "nn:8"])
+def test_round_trip(spec, key):
+    pkt = make_packet(spec)
+    assert decode_packet(encode_packet(pkt, key=key), key=key) == pkt
+
+
+def test_minimal_packet_round_trip():
+    pkt = make_packet("cheb:3", np_=5, n=1, relay=False, goals=False)
+    assert decode_packet(encode_packet(pkt)) == pkt
+
+
+def test_signature_is_enforced():
+    pkt = make_packet()
+    signed = encode_packet(pkt, key=KEY)
+    with pytest.raises(PacketError, match="hmac: signature"):
+        decode_packet(signed, key=b"another fleet")
+    with pytest.raises(PacketError, match="hmac: unsigned"):
+        decode_packet(encode_packet(pkt), key=KEY)
+    # Re-signing tampered content without the key is impossible: forge the
+    # body, recompute the CRC (anyone can), keep the old MAC.
+    body_start = 4
+    frame = bytearray(signed[:-4])
+    frame[body_start + 1] ^= 0x01  # agent_id 2 -> 3
+    forged = bytes(frame) + struct.pack(">I", zlib.crc32(bytes(frame)))
+    with pytest.raises(PacketError, match="hmac"):
+        decode_packet(forged, key=KEY)
+
+
+def test_version_is_checked():
+    frame = bytearray(encode_packet(make_packet())[:-4])
+    frame[2] = 2
+    with pytest.raises(PacketError, match="version: 2 not supported"):
+        decode_packet(bytes(frame) + struct.pack(">I", zlib.crc32(bytes(frame))))
+
+
+@pytest.mark.parametrize("path", sorted(VECTORS.glob("*.bin")), ids=lambda p: p.stem)
+def test_shipped_vectors_decode(path):
+    """Each vector decodes to what its JSON describes, its plan to the listed states."""
+    d = json.loads(path.with_suffix(".json").read_text())
+    pkt = decode_packet(path.read_bytes(), key=KEY if d["signed"] else None)
+    assert pkt.agent_id == d["agent_id"] and pkt.seq == d["seq"]
+    assert pkt.plan.stamp == d["plan"]["stamp"] and pkt.plan.T == d["plan"]["T"]
+    assert (pkt.plan.np, pkt.plan.n) == (d["plan"]["np"], d["plan"]["n"])
+    assert pkt.plan.payload.hex() == d["plan"]["payload_hex"]
+    codec = codec_by_id(pkt.plan.codec_id, pkt.plan.codec_param)
+    traj = codec.decode(pkt.plan.payload, pkt.plan.sample_times(), pkt.plan.n)
+    np.testing.assert_allclose(traj(pkt.plan.sample_times()), d["states"], atol=1e-6)
+    if d.get("relay"):
+        assert (pkt.relay.origin, pkt.relay.hops) == (d["relay"]["origin"], d["relay"]["hops"])
+    if d.get("goals"):
+        assert [list(r) for r in pkt.goals.waypoints] == d["goals"]["waypoints"]
+    if d["signed"]:
+        with pytest.raises(PacketError):
+            decode_packet(path.read_bytes(), key=b"wrong")
+
+
+GOOD = encode_packet(make_packet())
+GOOD_SIGNED = encode_packet(make_packet(), key=KEY)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_random_corruption_raises_packet_error(data):
+    frame = bytearray(data.draw(st.sampled_from([GOOD, GOOD_SIGNED])))
+    op = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice"]))
+    if op == "flip":
+        i = data.draw(st.integers(0, len(frame) - 1))
+        frame[i] ^= data.draw(st.integers(1, 255))
+    elif op == "truncate":
+        frame = frame[: data.draw(st.integers(0, len(frame) - 1))]
+    elif op == "extend":
+        frame += data.draw(st.binary(min_size=1, max_size=16))
+    else:
+        i = data.draw(st.integers(0, len(frame) - 1))
+        frame[i:i] = data.draw(st.binary(min_size=1, max_size=8))
+    with pytest.raises(PacketError):
+        decode_packet(bytes(frame), key=KEY if frame[3:4] == bytes([FLAG_SIGNED]) else None)
+
+
+def reframe(body_obj) -> bytes:
+    """A frame with a valid header and CRC around an arbitrary msgpack body."""
+    frame = MAGIC + bytes([1, 0]) + msgpack.packb(body_obj)
+    return frame + struct.pack(">I", zlib.crc32(frame))
+
+
+def any_msgpack():
+    leaves = (st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats()
+              | st.text(max_size=8) | st.binary(max_size=64))
+    return st.recursive(leaves, lambda kids: st.lists(kids, max_size=8), max_leaves=30)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(body=any_msgpack())
+def test_structurally_bad_bodies_raise_packet_error(body):
+    """Bodies that pass the CRC but are not packets: still only PacketError."""
+    with pytest.raises(PacketError):
+        decode_packet(reframe(body))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_field_mutations_raise_packet_error(data):
+    """Valid structure with one field replaced by a wrong value: sizes, ranges, finiteness."""
+    body = msgpack.unpackb(GOOD[4:-4])
+    path = data.draw(st.sampled_from(
+        [(0,), (1,), (2, 0), (2, 1), (2, 2), (2, 3), (2, 4), (2, 5), (2, 6), (3, 1), (3, 2, 6), (4, 0)]))
+    bad = data.draw(st.sampled_from([None, "x", -1, 2**40, float("nan"), float("inf"), 0, b"\x00" * 3, []]))
+    target = body
+    for p in path[:-1]:
+        target = target[p]
+    if target[path[-1]] == bad:  # no mutation: skip
+        return
+    target[path[-1]] = bad
+    try:
+        decode_packet(reframe(body))
+    except PacketError:
+        return
+    # A mutation may still be a valid packet (e.g. seq 0); then it must round-trip.
+    pkt = decode_packet(reframe(body))
+    assert decode_packet(encode_packet(pkt)) == pkt
+
+
+def test_non_finite_payload_rejected():
+    pkt = make_packet("raw64", np_=3, n=1, relay=False, goals=False)
+    nan_payload = struct.pack("<3d", 0.0, float("nan"), 1.0)
+    bad = Packet(agent_id=1, seq=0, plan=Plan(**{**pkt.plan.__dict__, "payload": nan_payload}))
+    with pytest.raises(PacketError, match="non-finite"):
+        decode_packet(encode_packet(bad))
+
+
+def test_wrong_payload_size_names_field():
+    pkt = make_packet("raw64", np_=3, n=1, relay=False, goals=False)
+    bad = Packet(agent_id=1, seq=0, plan=Plan(**{**pkt.plan.__dict__, "np": 4}))
+    with pytest.raises(PacketError, match=r"plan\.payload: raw64: payload has 24 bytes, expected 32"):
+        decode_packet(encode_packet(bad))
