@@ -37,7 +37,7 @@ def free_port() -> int:
 
 
 def operating_point_payload() -> tuple[Plan, bytes]:
-    times, states = auv_plans(1, 40)[0]
+    times, states = auv_plans(1, 40)[0]  # one real NMPC plan, n = 6, 40 samples
     codec = codec_from_spec(CODEC)
     payload = codec.encode(times, states)
     plan = Plan(stamp=float(times[0]), T=0.1, np=40, n=6, codec_id=codec.codec_id,

@@ -1,44 +1,27 @@
-"""Test trajectories for the codec benchmark: AUV [5.94] plans under random smooth inputs.
+"""Planned trajectories for the codec benchmark: what agents really broadcast.
 
-Cruise speeds of 1-3 units/s, random heading, thrust trimmed for the speed
-plus smooth (low-frequency sinusoidal) common and differential perturbations
-so that the vehicles turn and accelerate as a planner would make them.
+The plans come from the NMPC closed loop of the solver benchmark (three AUVs
+[5.94] on crossing courses with the collision potential active), one plan per
+agent and step, in fleet coordinates (n = 6), each a receding-horizon shift
+of the previous, so a codec's warm start sees what it would see in a run.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from agents.models import build_model
+from agents.simulate import simulate
+from benchmarks.solver import NC, crossing_fleet
 
-SOURCE = "auv-random-smooth-inputs"
+SOURCE = "nmpc-closed-loop-auv-crossing"
 
 
-def auv_plans(count: int, np_: int, seed: int = 0, T: float = 0.1,
-              per_run: int = 20) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``count`` (times, states) plans, states of shape (np_, 6).
-
-    Plans come in runs of ``per_run`` consecutive windows of one rollout,
-    shifted by one sample as a receding horizon shifts them, so a codec's warm
-    start sees what it would see in a closed loop.
-    """
-    rng = np.random.default_rng(seed)
-    model = build_model("auv", T)
-    mu1 = model.params["mu1"]
-    plans: list[tuple[np.ndarray, np.ndarray]] = []
-    while len(plans) < count:
-        speed = rng.uniform(1.0, 3.0)
-        heading = rng.uniform(-np.pi, np.pi)
-        x0 = np.array([*rng.uniform(-50, 50, 2), heading,
-                       speed * np.cos(heading), speed * np.sin(heading), 0.0])
-        t = np.arange(np_ + per_run) * T
-        trim = mu1 * speed / 2.0
-        common = sum(rng.normal(0, 0.3 * trim) * np.sin(2 * np.pi * rng.uniform(0.05, 0.5) * t
-                                                          + rng.uniform(0, 2 * np.pi)) for _ in range(3))
-        diff = sum(rng.normal(0, 2e-3) * np.sin(2 * np.pi * rng.uniform(0.05, 0.5) * t
-                                                + rng.uniform(0, 2 * np.pi)) for _ in range(3))
-        us = np.clip(np.column_stack([trim + common + diff, trim + common - diff]), 0.0, 6.0)
-        xs = model.rollout(x0, us[:-1])
-        t = t + rng.uniform(0, 100)
-        plans.extend((t[k : k + np_], xs[k : k + np_]) for k in range(per_run))
+def auv_plans(count: int, np_: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` (times, states) plans with np_ samples (prediction horizon np_ - 1)."""
+    fleet, _ = crossing_fleet(np_ - 1, min(NC, np_ - 1))
+    agents = [a for a, _ in fleet]
+    steps = -(-count // len(agents))
+    res = simulate(agents, steps)
+    T = res.T
+    plans = [(k * T + T * np.arange(np_), res.plans[i][k]) for i in range(len(agents)) for k in range(steps)]
     return plans[:count]

@@ -57,6 +57,23 @@ def bench_bus(
                           f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet")
 
 
+@bench_app.command("solver")
+def bench_solver(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    steps: int = typer.Option(200, min=10, help="Closed-loop steps per horizon."),
+) -> None:
+    """OCP solve time of an AUV agent with two neighbours on crossing courses, against IPOPT."""
+    from benchmarks import solver
+
+    result = solver.run(steps=steps)
+    lines = [f"Np={r['np']:>2} Nc={r['nc']}: solve p50 {r['solve_ms']['p50']:.2f} ms, "
+             f"p95 {r['solve_ms']['p95']:.2f} ms, "
+             f"max {r['solve_ms']['max']:.1f} ms, failures {r['failures']}/{r['solves']}; IPOPT p50 "
+             f"{r['baseline_solve_ms']['p50']:.2f} ms ({r['speedup_p50']:.1f}x); min separation "
+             f"{r['min_separation']:.2f} (R_min {r['r_min']})" for r in result["runs"]]
+    emit(result, as_json, "\n".join(lines))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: one line per error, never a traceback."""
     try:

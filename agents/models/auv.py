@@ -16,7 +16,7 @@ import numpy as np
 from agents.models.base import VehicleModel, discretise_rk4
 
 DEFAULTS = {"m": 0.75, "I": 0.00316, "mu1": 0.15, "mu2": 0.005, "r": 0.1,
-            "u_max": 6.0, "thetadot_max_deg": 57.0, "v_max": 80.0, "p_max": 1e4}
+            "u_max": 6.0, "thetadot_max_deg": 57.0, "v_max": 80.0, "p_max": 1e4, "substeps": 1}
 
 
 def auv_rhs(m: float, inertia: float, mu1: float, mu2: float, r: float) -> ca.Function:
@@ -39,9 +39,12 @@ def auv(T: float = 0.1, **params) -> VehicleModel:
     if unknown:
         raise ValueError(f"auv: unknown parameter(s) {sorted(unknown)} (allowed: {sorted(DEFAULTS)})")
     rhs = auv_rhs(p["m"], p["I"], p["mu1"], p["mu2"], p["r"])
-    # The yaw mode has time constant I/mu2 but a stiff thrust response; two
-    # RK4 substeps keep the integration error far below the plant mismatch.
-    f = discretise_rk4(rhs, T, substeps=2)
+    # RK4 substeps per T. Against a 100-substep reference at T = 0.1, one step
+    # errs by at most 1.1e-4 per step for |uR - uL| <= 1 (turn rates within the
+    # bound need about 0.05) and 3.3e-3 at a full thrust difference; two
+    # substeps by 6e-6 and 1.9e-4. One keeps the OCP half the size (its
+    # Hessian dominates the solve); a "true" plant may ask for more.
+    f = discretise_rk4(rhs, T, substeps=int(p["substeps"]))
     x = ca.SX.sym("x", 6)
     u = ca.SX.sym("u", 2)
     wmax = np.deg2rad(p["thetadot_max_deg"])

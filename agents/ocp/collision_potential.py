@@ -1,0 +1,104 @@
+"""Spatially filtered collision potential [5.24]-[5.28], smooth and exact.
+
+Distance between uncertainty balls at step k [5.24]:
+    d_k = max(0, |p_k - p_k^j| - rho_k),   rho_k = rho_x,k + rho_w,k
+Collision course [5.25]: R_min - d_k > 0 for some k in 0..Np.
+Potential of one neighbour [5.26]:
+    Phi_j = 1[course] * lambda_bar R_min / sum_k lambda(d_k) d_k,  lambda_bar = sum_k lambda(d_k)
+i.e. R_min over the lambda-weighted mean distance, with lambda(d) strictly
+decreasing in d so that the closest approach dominates.
+
+The NLP needs derivatives, so :func:`smooth_potential` replaces max(0, x) by a
+softplus of sharpness beta, |.| by sqrt(|.|^2 + eps^2), the indicator by a
+logistic of the soft minimum distance; :func:`exact_potential` evaluates the
+definition itself, for reporting.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from agents.ocp.problem import CollisionSpec
+
+# Smoothing of |.| at zero distance (length units): keeps the gradient finite
+# when two predicted positions coincide; negligible against R_min of order 1-10.
+NORM_EPS = 1e-3
+# Floor of the weighted mean distance, relative to R_min: bounds Phi by 1e3 in
+# the smooth form instead of dividing by zero.
+MEAN_FLOOR = 1e-3
+
+
+def filter_weight(d, spec: CollisionSpec) -> np.ndarray:
+    """lambda(d) = lambda_max r^(d / R_min): strictly decreasing in d for r in (0, 1).
+
+    Phi and the weighted mean are invariant to scaling all weights, so they
+    are computed with weights relative to the closest sample,
+    r^((d - d_min) / R_min), which never underflow to 0 / 0.
+    """
+    return spec.lambda_max * np.exp(math.log(spec.filter_constant) * np.asarray(d, dtype=float) / spec.r_min)
+
+
+def _softplus(x, beta: float):
+    # max(x, 0) + log(1 + exp(-|x|)) / beta: the same function, without overflow.
+    return ca.fmax(x, 0) + ca.log1p(ca.exp(-beta * ca.fabs(x))) / beta
+
+
+def smooth_potential(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) -> ca.SX:
+    """Smooth Phi_j for positions p_i, p_j of shape (K, 2) and radii rho (K, 1)."""
+    beta = spec.sharpness
+    diff = p_i - p_j
+    dist = ca.sqrt(ca.sum2(diff**2) + NORM_EPS**2) - rho
+    d = _softplus(dist, beta)  # [5.24]
+    d_min = ca.mmin(d)
+    lam = ca.exp(math.log(spec.filter_constant) * (d - d_min) / spec.r_min)  # relative weights
+    mean = ca.sum1(lam * d) / ca.sum1(lam)
+    soft_min = d_min - ca.log(ca.sum1(ca.exp(-beta * (d - d_min)))) / beta
+    course = 1.0 / (1.0 + ca.exp(-beta * (spec.r_min - soft_min)))  # [5.25]
+    return course * spec.r_min / (mean + MEAN_FLOOR * spec.r_min)  # [5.26]
+
+
+def exact_distances(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """d_k of [5.24] with max(0, .)."""
+    return np.maximum(0.0, np.linalg.norm(np.asarray(p_i) - np.asarray(p_j), axis=1) - np.asarray(rho))
+
+
+def exact_potential(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray, spec: CollisionSpec) -> float:
+    """Phi_j by its definition [5.24]-[5.26] (inf when the balls touch at every step)."""
+    d = exact_distances(p_i, p_j, rho)
+    if not np.any(spec.r_min - d > 0):
+        return 0.0
+    lam = filter_weight(d - d.min(), spec)
+    weighted = float(np.sum(lam * d))
+    return math.inf if weighted == 0.0 else float(np.sum(lam)) * spec.r_min / weighted
+
+
+def weighted_mean_distance(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray, spec: CollisionSpec) -> float:
+    """The quantity whose growth from one step to the next marks successful avoidance [5.29]."""
+    d = exact_distances(p_i, p_j, rho)
+    lam = filter_weight(d - d.min(), spec)
+    return float(np.sum(lam * d) / np.sum(lam))
+
+
+def design_filter_constant(Np: int, r_x: float, L_hx: float, L_qx: float, L_hf: float,
+                           r_min: float, v_max: float, b: float = 2.0, default: float = 0.95) -> float:
+    """Corollary 1 [5.72]: r = (b a_t)^(-1/(Np-1)) with
+
+        a_t = r_x / ( ((Np-1)(L_hx + L_qx) + L_hf) (Np R_min + Np (Np-1) v_max) ),
+
+    so that lambda_max / lambda_min = r^-(Np-1) = b a_t exceeds a_t, which keeps
+    the cost gradient pointing away from the collision with practical
+    stability. When b a_t <= 1 every r in (0, 1) already gives a ratio above
+    a_t, and the scenario's ``default`` is kept; a designed r is never weaker
+    (closer to 1) than the default (docs/decisions.md D8).
+    """
+    if Np < 2:
+        raise ValueError(f"Np: the filter design needs Np >= 2, got {Np}")
+    if not b > 1:
+        raise ValueError(f"b: must be > 1, got {b}")
+    a_t = r_x / (((Np - 1) * (L_hx + L_qx) + L_hf) * (Np * r_min + Np * (Np - 1) * v_max))
+    if b * a_t <= 1.0:
+        return default
+    return min(default, (b * a_t) ** (-1.0 / (Np - 1)))

@@ -1,0 +1,248 @@
+"""Compile an OcpProblem once into a CasADi NLP; solve it every step with new parameters.
+
+Single shooting: the decisions are u_0..u_{Nc-1} only; states are rolled out
+with the nominal model, and u_l = sat(u_ref + K (z_l - g_l)) for l >= Nc
+[3.14]. The multiplicative potential J (1 + Phi) [5.27] couples all stages,
+so the NLP is dense anyway and single shooting keeps it smallest (m Nc
+variables) for the dense SQP of agents/ocp/sqp.py.
+
+Tightened state boxes [5.42] enter through the constraint bounds (lbg/ubg),
+which CasADi takes at every call, so the tightening radii change nothing that
+is compiled.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass
+from enum import StrEnum
+
+import casadi as ca
+import numpy as np
+
+from agents.ocp.collision_potential import smooth_potential
+from agents.ocp.problem import OcpProblem, PotentialMode, StepParams
+from agents.ocp.sqp import DenseSqp
+
+# Constraint residual accepted as feasible after a solve: well above the
+# solvers' own primal tolerance (1e-6), far below any physical margin.
+FEASIBILITY_TOL = 1e-5
+class SolverKind(StrEnum):
+    sqp = "sqp"  # agents/ocp/sqp.py with qpOASES: the default, chosen by `dnmpc bench solver`
+    ipopt = "ipopt"  # IPOPT with its default options: the benchmark baseline
+
+
+_IPOPT_OPTIONS = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "error_on_fail": False}
+
+
+@dataclass
+class Solution:
+    success: bool
+    status: str
+    iterations: int
+    solve_ms: float
+    U: np.ndarray  # (Nc, m) decisions
+    inputs: np.ndarray  # (Np, m) all inputs, terminal law included
+    states: np.ndarray  # (Np+1, n) nominal prediction
+    outputs: np.ndarray  # (Np+1, nz) fleet-coordinate plan
+    cost: float  # J~ = J (1 + Phi) or J + w Phi: the optimal value V
+    J: float
+    phi: float  # smooth potential at the solution
+    max_violation: float
+
+
+class OcpSolver:
+    """The compiled solver of one OcpProblem; ``solve`` per step."""
+
+    def __init__(self, problem: OcpProblem, kind: SolverKind = SolverKind.sqp):
+        self.problem = problem
+        self.kind = SolverKind(kind)
+        pb, mdl = problem, problem.model
+        n, m, nz, Np, Nc, M = mdl.n, mdl.m, mdl.nz, pb.Np, pb.Nc, pb.n_neighbours
+        U = ca.SX.sym("U", m, Nc)
+        x0 = ca.SX.sym("x0", n)
+        goal = ca.SX.sym("goal", nz, Np + 1)
+        u_ref = ca.SX.sym("u_ref", m)
+        plans = [ca.SX.sym(f"z{j}", nz, Np + 1) for j in range(M)]
+        active = ca.SX.sym("active", M)
+        align = ca.SX.sym("align", nz, M)
+        rho = ca.SX.sym("rho", Np + 1)  # rho_x,k + rho_w,k of [5.24]
+
+        # J = |r|^2 with r the stacked weighted residuals of [5.95].
+        LQ, LR, LQf = (ca.DM(_sqrtm(a)) for a in (pb.Q, pb.R, pb.Qf))
+        LS = [ca.DM(_sqrtm(s)) for s in pb.S]
+        K = ca.DM(pb.K)
+        ulo, uhi = ca.DM(mdl.u_lower), ca.DM(mdl.u_upper)
+        x = x0
+        xs, zs, us, res = [x0], [], [], []
+        for k in range(Np):
+            if k < Nc:
+                u = U[:, k]
+            else:  # terminal law about the goal [3.14], saturated to U
+                z_pre = mdl.output(x, us[-1])
+                u = ca.fmin(ca.fmax(u_ref + K @ (z_pre - goal[:, k]), ulo), uhi)
+            z = mdl.output(x, u)
+            res += [LQ @ (z - goal[:, k]), LR @ u]
+            for j in range(M):
+                res.append(ca.sqrt(active[j]) * (LS[j] @ (z - plans[j][:, k] + align[:, j])))
+            zs.append(z)
+            us.append(u)
+            x = mdl.f(x, u)
+            xs.append(x)
+        z_end = mdl.output(x, us[-1])
+        zs.append(z_end)
+        res.append(LQf @ (z_end - goal[:, Np]))
+        residuals = ca.vertcat(*res)
+        J = ca.sumsqr(residuals)
+
+        phi = 0
+        if pb.collision is not None and M:
+            pos = list(mdl.position)
+            Z = ca.horzcat(*zs).T
+            for j in range(M):
+                phi += active[j] * smooth_potential(Z[:, pos], plans[j].T[:, pos], rho, pb.collision)
+        if pb.collision is None:
+            cost = J
+        elif pb.collision.mode is PotentialMode.multiplicative:
+            cost = J * (1 + phi) + pb.potential_scale * phi  # [5.27] with the cost floor J0 (decisions D6)
+        else:
+            cost = J + pb.potential_scale * phi  # [5.95]
+
+        g = []
+        rows = list(pb.constrained_states)
+        for k in range(1, Np + 1):  # tightened state boxes X~_l [5.42]
+            if rows:
+                g.append(xs[k][rows])
+        if pb.terminal_level is not None:  # terminal set x~_l in X_f, k = Nc..Np [5.16]
+            for k in range(Nc, Np + 1):
+                e = zs[k] - goal[:, k]
+                g.append(e.T @ ca.DM(pb.Qf) @ e)
+        self._n_terminal = (Np + 1 - Nc) if pb.terminal_level is not None else 0
+
+        p = ca.vertcat(x0, ca.vec(goal), u_ref, *[ca.vec(z) for z in plans], active, ca.vec(align), rho)
+        w = ca.vec(U)
+        gvec = ca.vertcat(*g) if g else ca.SX(0, 1)
+        nlp = {"x": w, "p": p, "f": cost, "g": gvec}
+        with _stdout_to_stderr():  # qpOASES prints its licence banner on stdout when built
+            if self.kind is SolverKind.sqp:
+                self._solver = DenseSqp(w, p, cost, gvec)
+            else:
+                self._solver = ca.nlpsol("ocp", "ipopt", nlp, _IPOPT_OPTIONS)
+        self._trajectory = ca.Function(
+            "trajectory", [w, p], [ca.horzcat(*xs).T, ca.horzcat(*zs).T, ca.horzcat(*us).T, J, phi, cost, gvec]
+        )
+        self._lbx = np.tile(mdl.u_lower, Nc)
+        self._ubx = np.tile(mdl.u_upper, Nc)
+        self.n_params = p.size1()
+
+    def pack(self, sp: StepParams) -> np.ndarray:
+        """Parameter vector of a step; missing neighbour data means inactive neighbours."""
+        pb, mdl = self.problem, self.problem.model
+        nz, Np, M = mdl.nz, pb.Np, pb.n_neighbours
+        goal = _shape("goal", sp.goal, (Np + 1, nz))
+        u_ref = np.zeros(mdl.m) if sp.u_ref is None else _shape("u_ref", sp.u_ref, (mdl.m,))
+        plans = np.zeros((M, Np + 1, nz)) if sp.neighbours is None else _shape(
+            "neighbours", sp.neighbours, (M, Np + 1, nz))
+        active = (np.ones(M) if sp.neighbours is not None else np.zeros(M)) if sp.active is None else _shape(
+            "active", sp.active, (M,))
+        align = np.zeros((M, nz)) if sp.align is None else _shape("align", sp.align, (M, nz))
+        rho = np.zeros(Np + 1)
+        for name, r in (("rho_x", sp.rho_x), ("rho_w", sp.rho_w)):
+            if r is not None:
+                rho = rho + _shape(name, r, (Np + 1,))
+        # CasADi vec() is column-major: a (nz, K) symbol is stored time-major as rows of z.
+        return np.concatenate([
+            _shape("x0", sp.x0, (mdl.n,)), goal.ravel(), u_ref,
+            *[plans[j].ravel() for j in range(M)], active, align.ravel(), rho,
+        ])
+
+    def bounds(self, sp: StepParams) -> tuple[np.ndarray, np.ndarray]:
+        pb, mdl = self.problem, self.problem.model
+        rows = list(pb.constrained_states)
+        rho_x = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x, dtype=float)
+        lo = [mdl.x_lower[rows] + rho_x[k] for k in range(1, pb.Np + 1)]
+        hi = [mdl.x_upper[rows] - rho_x[k] for k in range(1, pb.Np + 1)]
+        if self._n_terminal:
+            lo.append(np.full(self._n_terminal, -np.inf))
+            hi.append(np.full(self._n_terminal, pb.terminal_level))
+        if not lo:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def solve(self, sp: StepParams, warm: np.ndarray | None = None) -> Solution:
+        """Solve one step; ``warm`` is a (Nc, m) initial guess (e.g. the shifted last solution)."""
+        pb, mdl = self.problem, self.problem.model
+        p = self.pack(sp)
+        lbg, ubg = self.bounds(sp)
+        if warm is None:
+            warm = np.tile(np.clip(np.zeros(mdl.m) if sp.u_ref is None else sp.u_ref, mdl.u_lower, mdl.u_upper),
+                           (pb.Nc, 1))
+        w0 = np.clip(np.asarray(warm, dtype=float), mdl.u_lower, mdl.u_upper).ravel()
+        t0 = time.perf_counter()
+        if self.kind is SolverKind.sqp:
+            res = self._solver.solve(w0, p, self._lbx, self._ubx, lbg, ubg)
+            solve_ms = 1e3 * (time.perf_counter() - t0)
+            w, ok, status, iters = res.w, res.success, res.status, res.iterations
+        else:
+            res = self._solver(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg)
+            solve_ms = 1e3 * (time.perf_counter() - t0)
+            stats = self._solver.stats()
+            ok, status, iters = bool(stats["success"]), str(stats["return_status"]), int(stats["iter_count"])
+            w = np.asarray(res["x"]).ravel()
+        return self._solution(w, p, lbg, ubg, ok, status, iters, solve_ms)
+
+    def evaluate(self, sp: StepParams, U: np.ndarray) -> Solution:
+        """The plan, cost and constraint residual of given decisions (no optimisation)."""
+        p = self.pack(sp)
+        lbg, ubg = self.bounds(sp)
+        return self._solution(np.asarray(U, dtype=float).ravel(), p, lbg, ubg, True, "evaluated", 0, 0.0)
+
+    def _solution(self, w, p, lbg, ubg, ok, status, iters, solve_ms) -> Solution:
+        pb, mdl = self.problem, self.problem.model
+        xs, zs, us, J, phi, cost, g = (np.asarray(v) for v in self._trajectory(w, p))
+        g = g.ravel()
+        viol = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+        u_viol = float(max(np.max(self._lbx - w, initial=0.0), np.max(w - self._ubx, initial=0.0)))
+        viol = max(viol, u_viol)
+        finite = bool(np.all(np.isfinite(w)) and np.isfinite(cost).all())
+        success = ok and finite and viol <= FEASIBILITY_TOL
+        if ok and not success:
+            status = f"{status} (rejected: {'non-finite' if not finite else f'violation {viol:.2e}'})"
+        return Solution(
+            success=success, status=status, iterations=iters, solve_ms=solve_ms,
+            U=w.reshape(pb.Nc, mdl.m), inputs=us, states=xs, outputs=zs,
+            cost=float(cost.item()), J=float(J.item()), phi=float(phi.item()), max_violation=viol,
+        )
+
+
+@contextmanager
+def _stdout_to_stderr():
+    """Send what C++ code writes to file descriptor 1 to stderr for a while
+    (stdout carries `--json` output and must hold nothing else)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _sqrtm(a: np.ndarray) -> np.ndarray:
+    """Symmetric square root of a positive semidefinite matrix."""
+    vals, vecs = np.linalg.eigh(a)
+    return vecs @ np.diag(np.sqrt(np.maximum(vals, 0.0))) @ vecs.T
+
+
+def _shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: must be finite")
+    return a

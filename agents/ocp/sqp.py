@@ -1,0 +1,134 @@
+"""A small dense SQP for the agent OCP: exact Hessian, eigen-reflected, qpOASES, l1 merit.
+
+Why not CasADi's sqpmethod (docs/decisions.md D9): with the exact Hessian
+its QPs are indefinite near a collision course; its convexification either
+stalled ("regularize") or stopped at iteration 0 ("eigen-clip", which also
+broke stats()); a Gauss-Newton Hessian converged linearly and, far from the
+reference, it accepted failed line searches and climbed. Here every
+iteration evaluates f, grad f, g, Jg and the exact Hessian of the Lagrangian
+in compiled calls, replaces the Hessian's eigenvalues by their absolute
+values (floored), so the QP is convex but keeps the curvature's size, and
+accepts a step only when an Armijo decrease of the l1 merit holds.
+
+Convergence: stationarity |grad f + Jg' lam_g + lam_x|_inf <= tol_du *
+max(1, |grad f|_inf) and constraint violation <= tol_pr.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+# Eigenvalue floor relative to the largest |eigenvalue|: keeps the QP
+# strictly convex with a condition number at most 1e8.
+EIG_FLOOR = 1e-8
+ARMIJO = 1e-4
+MAX_BACKTRACKS = 30
+# A QP step predicting less decrease than this, relative to max(1, |f|), is
+# below what the merit can resolve in double precision (costs are O(1e3)):
+# at a feasible point it means the point is stationary.
+NOISE = 1e-10
+
+
+@dataclass(frozen=True)
+class SqpOptions:
+    max_iter: int = 50
+    tol_pr: float = 1e-6
+    # Relative stationarity: costs are O(10-1000); 1e-6 of the gradient scale
+    # leaves the cost within ~1e-9 relative of a local optimum.
+    tol_du: float = 1e-6
+
+
+@dataclass
+class SqpResult:
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+
+
+class DenseSqp:
+    """min f(w, p) s.t. lbx <= w <= ubx, lbg <= g(w, p) <= ubg, for small dense w."""
+
+    def __init__(self, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, options: SqpOptions = SqpOptions()):
+        self.options = options
+        self.nw, self.ng = w.size1(), g.size1()
+        lam_g = ca.SX.sym("lam_g", self.ng)
+        lag = f + (lam_g.T @ g if self.ng else 0)
+        # First derivatives and the Hessian are separate calls: the Hessian is
+        # the expensive one (0.65 ms of 0.8 for the AUV at Np = 20) and the
+        # final KKT check needs only first derivatives.
+        self._eval = ca.Function("sqp_eval", [w, p], [f, ca.gradient(f, w), g, ca.jacobian(g, w)])
+        self._hess = ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])])
+        self._merit_eval = ca.Function("sqp_fg", [w, p], [f, g])
+        with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
+        self._qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
+                            {"printLevel": "none", "error_on_fail": False})
+
+    @staticmethod
+    def _violation(w, g, lbx, ubx, lbg, ubg) -> float:
+        v = max(np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0))
+        if g.size:
+            v = max(v, np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
+        return float(v)
+
+    def _l1(self, g, lbg, ubg) -> float:
+        if not g.size:
+            return 0.0
+        return float(np.sum(np.maximum(lbg - g, 0.0)) + np.sum(np.maximum(g - ubg, 0.0)))
+
+    def solve(self, w0, p, lbx, ubx, lbg, ubg) -> SqpResult:
+        opt = self.options
+        w = np.clip(np.asarray(w0, dtype=float), lbx, ubx)
+        lam_g = np.zeros(self.ng)
+        lam_x = np.zeros(self.nw)
+        nu = 1.0  # l1 penalty weight of the merit, raised to exceed the multipliers
+        for it in range(opt.max_iter + 1):
+            f, gf, g, jg = (np.asarray(v) for v in self._eval(w, p))
+            f, gf, g = float(f.item()), gf.ravel(), g.ravel()
+            viol = self._violation(w, g, lbx, ubx, lbg, ubg)
+            stat = np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0) / max(1.0, np.max(np.abs(gf)))
+            if it > 0 and viol <= opt.tol_pr and stat <= opt.tol_du:
+                return SqpResult(w, lam_g, lam_x, True, "converged", it)
+            if it == opt.max_iter:
+                break
+            h = np.asarray(self._hess(w, p, lam_g))
+            vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
+            floor = EIG_FLOOR * max(1.0, np.max(np.abs(vals)))
+            hc = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
+            qp_args = {"h": hc, "g": gf, "lbx": lbx - w, "ubx": ubx - w}
+            if self.ng:
+                qp_args.update(a=jg, lba=lbg - g, uba=ubg - g)
+            sol = self._qp(**qp_args)
+            if not self._qp.stats()["success"]:
+                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp.stats()['return_status']}", it)
+            d = np.asarray(sol["x"]).ravel()
+            new_lam_x = np.asarray(sol["lam_x"]).ravel()
+            new_lam_g = np.asarray(sol["lam_a"]).ravel() if self.ng else lam_g
+            if np.max(np.abs(d), initial=0.0) <= 1e-12 * (1.0 + np.max(np.abs(w))):
+                lam_g, lam_x = new_lam_g, new_lam_x
+                continue  # no step: the next evaluation checks the KKT conditions
+            nu = max(nu, 1.1 * np.max(np.abs(new_lam_g), initial=0.0))
+            merit0 = f + nu * self._l1(g, lbg, ubg)
+            # Directional derivative of the l1 merit along a QP step.
+            slope = gf @ d - nu * self._l1(g, lbg, ubg)
+            if viol <= opt.tol_pr and -slope <= NOISE * max(1.0, abs(f)):
+                return SqpResult(w, new_lam_g, new_lam_x, True, "converged (no resolvable decrease)", it)
+            alpha, accepted = 1.0, False
+            for _ in range(MAX_BACKTRACKS):
+                trial = np.clip(w + alpha * d, lbx, ubx)
+                ft, gt = (np.asarray(v).ravel() for v in self._merit_eval(trial, p))
+                if float(ft[0]) + nu * self._l1(gt, lbg, ubg) <= merit0 + ARMIJO * alpha * min(slope, 0.0):
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                return SqpResult(w, lam_g, lam_x, False, "line search failed", it)
+            w = trial
+            lam_g = (1 - alpha) * lam_g + alpha * new_lam_g
+            lam_x = (1 - alpha) * lam_x + alpha * new_lam_x
+        return SqpResult(w, lam_g, lam_x, False, "maximum iterations", opt.max_iter)

@@ -1,0 +1,130 @@
+"""In-process closed loop for one or more agents, no network: perfect, one-step-old plans.
+
+Every step each agent solves with the plans its neighbours published at the
+previous step (what a synchronous distributed scheme sees with zero delay),
+resampled to its own grid with tail recovery [5.22]; then every plant moves
+one sampling time under the first input [5.17]. Used by tests, the solver
+benchmark and the offline design's Algorithm 1 run. Agents share one
+sampling time here; heterogeneous clocks are the distributed runtime's job.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.controller import Controller, Source
+from agents.models.base import VehicleModel
+from agents.neighbours import resample
+from agents.ocp.collision_potential import exact_potential
+from agents.ocp.problem import StepParams
+from bus.codecs.raw import interpolator
+
+# goal(t, plans) -> (goal (Np+1, nz), u_ref (m,) or None); plans: each agent's last z-plan
+GoalFn = Callable[[float, list[np.ndarray | None]], tuple[np.ndarray, np.ndarray | None]]
+
+
+@dataclass
+class SimAgent:
+    controller: Controller
+    plant: VehicleModel  # the "true" model integrating this agent's state
+    x0: np.ndarray
+    goal: GoalFn
+    neighbours: tuple[int, ...] = ()  # agent indices, in the order of the problem's S slots
+    align: np.ndarray | None = None  # (M, nz) alignment vectors a^ij
+    rho_x: np.ndarray | None = None
+    rho_w: np.ndarray | None = None
+    disturbance: Callable[[int, np.ndarray], np.ndarray] | None = None  # (step, x) -> w added to x+
+
+
+@dataclass
+class SimResult:
+    T: float
+    states: np.ndarray  # (steps+1, N, n) for equal n; else object array per agent
+    inputs: list[np.ndarray]  # per agent (steps, m)
+    plans: list[list[np.ndarray]]  # per agent, per step: the z-plan followed
+    sources: list[list[str]]
+    solve_ms: list[np.ndarray]
+    iterations: list[np.ndarray]
+    costs: list[np.ndarray]  # optimal value V^i_t
+    phi_exact: list[np.ndarray]  # exact potential [5.26] of the plan followed
+    counts: list[dict] = field(default_factory=list)
+
+    def trajectory(self, i: int) -> np.ndarray:
+        return np.array([s[i] for s in self.states])
+
+
+def _predicted(z: np.ndarray, t: float, T: float):
+    """A published plan as a callable trajectory on its sender's grid."""
+    return interpolator(t + T * np.arange(len(z)), z)
+
+
+def simulate(agents: list[SimAgent], steps: int,
+             observer: Callable[[int, int, StepParams], None] | None = None) -> SimResult:
+    """Run ``steps`` sampling periods; ``observer(step, agent, params)`` sees every OCP posed."""
+    T = agents[0].plant.T
+    if any(abs(a.plant.T - T) > 1e-12 or abs(a.controller.solver.problem.model.T - T) > 1e-12 for a in agents):
+        raise ValueError("simulate: every agent and plant must share one sampling time")
+    N = len(agents)
+    xs = [np.asarray(a.x0, dtype=float) for a in agents]
+    history = [list(xs)]
+    last_plans: list[np.ndarray | None] = [None] * N
+    res = SimResult(T=T, states=np.empty(0), inputs=[[] for _ in agents], plans=[[] for _ in agents],
+                    sources=[[] for _ in agents], solve_ms=[[] for _ in agents],
+                    iterations=[[] for _ in agents], costs=[[] for _ in agents], phi_exact=[[] for _ in agents])
+    for k in range(steps):
+        t = k * T
+        new_plans = []
+        for i, a in enumerate(agents):
+            pb = a.controller.solver.problem
+            mdl = pb.model
+            own = t + T * np.arange(pb.Np + 1)
+            neigh = np.zeros((pb.n_neighbours, pb.Np + 1, mdl.nz))
+            for slot, j in enumerate(a.neighbours):
+                if last_plans[j] is None:  # no plan yet: predict from the current state
+                    zj = agents[j].plant.outputs(xs[j][None, :], np.zeros((1, agents[j].plant.m)))[0]
+                    traj = _predicted(zj[None, :], t, T)
+                else:
+                    traj = _predicted(last_plans[j], t - T, T)
+                neigh[slot], _ = resample(traj, own)
+            goal, u_ref = a.goal(t, last_plans)
+            sp = StepParams(x0=xs[i], goal=goal, u_ref=u_ref, neighbours=neigh if pb.n_neighbours else None,
+                            align=a.align, rho_x=a.rho_x, rho_w=a.rho_w)
+            if observer is not None:
+                observer(k, i, sp)
+            step = a.controller.step(sp)
+            sol = step.solution
+            new_plans.append(sol.outputs)
+            phi = 0.0
+            if pb.collision is not None:
+                rho = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x)
+                if sp.rho_w is not None:
+                    rho = rho + np.asarray(sp.rho_w)
+                pos = list(mdl.position)
+                phi = sum(exact_potential(sol.outputs[:, pos], neigh[s][:, pos], rho, pb.collision)
+                          for s in range(pb.n_neighbours))
+            res.inputs[i].append(step.u)
+            res.plans[i].append(sol.outputs)
+            res.sources[i].append(str(step.source))
+            res.solve_ms[i].append(step.solve_ms)
+            res.iterations[i].append(step.iterations)
+            res.costs[i].append(sol.cost if step.source is Source.optimal else np.nan)
+            res.phi_exact[i].append(phi)
+        for i, a in enumerate(agents):
+            x_next = a.plant.step(xs[i], res.inputs[i][-1])
+            if a.disturbance is not None:
+                x_next = x_next + a.disturbance(k, xs[i])
+            xs[i] = x_next
+        last_plans = new_plans
+        history.append(list(xs))
+    same_n = len({len(x) for x in xs}) == 1
+    res.states = np.array(history) if same_n else np.array(history, dtype=object)
+    res.inputs = [np.array(u) for u in res.inputs]
+    res.solve_ms = [np.array(v) for v in res.solve_ms]
+    res.iterations = [np.array(v) for v in res.iterations]
+    res.costs = [np.array(v) for v in res.costs]
+    res.phi_exact = [np.array(v) for v in res.phi_exact]
+    res.counts = [dict(a.controller.counts) for a in agents]
+    return res
