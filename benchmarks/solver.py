@@ -62,9 +62,10 @@ def crossing_fleet(Np: int, Nc: int):
     return agents, problems
 
 
-# Control horizon: measured at Np = 20 (200 steps, 600 solves): Nc = 5 p50
-# 1.79 ms, 2 failures; Nc = 8 p50 2.14 ms, 0 failures; Nc = 10 p50 2.71 ms,
-# 1 failure. The Hessian of the Lagrangian grows with the decision count.
+# Control horizon: measured at Np = 20 (200 steps, 600 solves, before the
+# SQP evaluated into numpy buffers): Nc = 5 p50 1.79 ms, 2 failures; Nc = 8
+# 2.14 ms, 0 failures; Nc = 10 2.71 ms, 1 failure. The Hessian of the
+# Lagrangian grows with the decision count.
 NC = 8
 
 

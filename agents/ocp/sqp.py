@@ -32,6 +32,28 @@ MAX_BACKTRACKS = 30
 NOISE = 1e-10
 
 
+class _Compiled:
+    """A CasADi Function evaluated into preallocated numpy arrays (its buffer API):
+    no DM conversion per call, which cost about as much as the evaluation."""
+
+    def __init__(self, f: ca.Function):
+        self._buf, self._trigger = f.buffer()
+        self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._shapes = [f.size_out(i) for i in range(f.n_out())]
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self._outs):
+            self._buf.set_res(i, memoryview(o))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, src in zip(self._args, args, strict=True):
+            dst[:] = np.ravel(src)
+        self._trigger()
+        # column-major (CasADi) to numpy shapes; copies, so callers may keep them
+        return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes, strict=True)]
+
+
 @dataclass(frozen=True)
 class SqpOptions:
     max_iter: int = 50
@@ -62,9 +84,10 @@ class DenseSqp:
         # First derivatives and the Hessian are separate calls: the Hessian is
         # the expensive one (0.65 ms of 0.8 for the AUV at Np = 20) and the
         # final KKT check needs only first derivatives.
-        self._eval = ca.Function("sqp_eval", [w, p], [f, ca.gradient(f, w), g, ca.jacobian(g, w)])
-        self._hess = ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])])
-        self._merit_eval = ca.Function("sqp_fg", [w, p], [f, g])
+        jac_g = ca.densify(ca.jacobian(g, w))
+        self._eval = _Compiled(ca.Function("sqp_eval", [w, p], [f, ca.densify(ca.gradient(f, w)), g, jac_g]))
+        self._hess = _Compiled(ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])]))
+        self._merit_eval = _Compiled(ca.Function("sqp_fg", [w, p], [f, g]))
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
         self._qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
                             {"printLevel": "none", "error_on_fail": False})
@@ -88,7 +111,7 @@ class DenseSqp:
         lam_x = np.zeros(self.nw)
         nu = 1.0  # l1 penalty weight of the merit, raised to exceed the multipliers
         for it in range(opt.max_iter + 1):
-            f, gf, g, jg = (np.asarray(v) for v in self._eval(w, p))
+            f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
             viol = self._violation(w, g, lbx, ubx, lbg, ubg)
             stat = np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0) / max(1.0, np.max(np.abs(gf)))
@@ -96,7 +119,7 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:
                 break
-            h = np.asarray(self._hess(w, p, lam_g))
+            (h,) = self._hess(w, p, lam_g)
             vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
             floor = EIG_FLOOR * max(1.0, np.max(np.abs(vals)))
             hc = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
@@ -121,7 +144,7 @@ class DenseSqp:
             alpha, accepted = 1.0, False
             for _ in range(MAX_BACKTRACKS):
                 trial = np.clip(w + alpha * d, lbx, ubx)
-                ft, gt = (np.asarray(v).ravel() for v in self._merit_eval(trial, p))
+                ft, gt = (v.ravel() for v in self._merit_eval(trial, p))
                 if float(ft[0]) + nu * self._l1(gt, lbg, ubg) <= merit0 + ARMIJO * alpha * min(slope, 0.0):
                     accepted = True
                     break
