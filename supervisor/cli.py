@@ -74,6 +74,56 @@ def bench_solver(
     emit(result, as_json, "\n".join(lines))
 
 
+@app.command("design")
+def design_cmd(
+    scenario: str = typer.Argument(..., help="Scenario TOML file."),
+    agent: int = typer.Option(0, "--agent", min=0, help="Agent to design (single-system scenarios: 0)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    out: str = typer.Option("", "--out", help="Figure folder (default runs/<scenario>/design)."),
+    online_run: bool = typer.Option(True, "--online/--no-online", help="Also run Algorithm 1 online."),
+) -> None:
+    """Offline robust design (Alg. 2-6) and the Algorithm 1 online run, with figures."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from agents.design.pipeline import design, online
+    from supervisor.design_figures import write_figures
+    from supervisor.scenario import design_inputs, load_scenario
+
+    sc = load_scenario(scenario)
+    if agent != 0:
+        raise ExitError(f"--agent: {sc.name} is a single-system scenario; only agent 0 exists")
+    inp = design_inputs(sc)
+    d = design(inp)
+    report = dict(d.report)
+    res = None
+    if online_run:
+        report["online"], res = online(inp, d)
+    folder = Path(out) if out else Path("runs") / sc.name / "design"
+    report["figures"] = [str(p) for p in write_figures(d, inp, res, folder)]
+    report["scenario"] = sc.name
+    r = report
+    text = "\n".join([
+        f"design of {sc.name}",
+        f"  Lipschitz   L_fx {r['lipschitz']['L_fx']:.4g}  L_fu {r['lipschitz']['L_fu']:.4g}  "
+        f"L_fw {r['lipschitz']['L_fw']:.4g}  L_gw {r['lipschitz']['L_gw']:.4g}",
+        f"  tightening  rho_x,Np {r['rho_x'][-1]:.3g}  rho_w,Np {r['rho_w'][-1]:.3g}",
+        f"  M           scale {r['M']['scale']:.3f} of the stated M: |x| <= {np.round(r['M']['x_max'], 4)}, "
+        f"|u| <= {np.round(r['M']['u_max'], 4)}",
+        f"  terminal    volume {r['terminal']['volume_warm']:.3g} (warm start alone {r['terminal']['volume_cold']:.3g})"
+        f"  max vertex spectral radius {r['terminal']['vertex_spectral_radius_max']:.4f}",
+        f"  feasibility lhs {r['feasibility']['lhs']:.3g} <= d_bar {r['feasibility']['d_bar']:.3g}: "
+        f"{'holds' if r['feasibility']['holds'] else 'FAILS'}",
+        "  timings     " + ", ".join(f"{k} {v:.2f} s" for k, v in r["timings_s"].items()),
+        *([f"  online      {r['online']['steps']} steps, compute {r['online']['compute_s']:.2f} s, "
+           f"violations {r['online']['violations']}, settled within {r['online']['settled_radius']:.2g}"]
+          if online_run else []),
+        f"  figures     {folder}",
+    ])
+    emit(report, as_json, text)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: one line per error, never a traceback."""
     try:

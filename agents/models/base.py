@@ -58,7 +58,7 @@ class VehicleModel:
         x = ca.SX.sym("x", self.n)
         u = ca.SX.sym("u", self.m)
         fx = self.f(x, u)
-        return ca.Function("jac", [x, u], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
+        return ca.Function("jacobians", [x, u], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
 
 
 def discretise_rk4(rhs: ca.Function, T: float, substeps: int = 1) -> ca.Function:
