@@ -77,7 +77,7 @@ def bench_solver(
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),
-    agent: int = typer.Option(0, "--agent", min=0, help="Agent to design (single-system scenarios: 0)."),
+    agent: int = typer.Option(-1, "--agent", help="Agent id (fleet: default all; single system: 0)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     out: str = typer.Option("", "--out", help="Figure folder (default runs/<scenario>/design)."),
     online_run: bool = typer.Option(True, "--online/--no-online", help="Also run Algorithm 1 online."),
@@ -89,10 +89,12 @@ def design_cmd(
 
     from agents.design.pipeline import design, online
     from supervisor.design_figures import write_figures
-    from supervisor.scenario import design_inputs, load_scenario
+    from supervisor.scenario import FleetScenario, design_inputs, load_any
 
-    sc = load_scenario(scenario)
-    if agent != 0:
+    sc = load_any(scenario)
+    if isinstance(sc, FleetScenario):
+        return design_fleet(sc, agent, as_json, out)
+    if agent not in (-1, 0):
         raise ExitError(f"--agent: {sc.name} is a single-system scenario; only agent 0 exists")
     inp = design_inputs(sc)
     d = design(inp)
@@ -122,6 +124,34 @@ def design_cmd(
         f"  figures     {folder}",
     ])
     emit(report, as_json, text)
+
+
+def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
+    """Algorithm 8 per agent of a fleet scenario, and the graph checks of Theorem 5.5.3."""
+    from pathlib import Path
+
+    from agents.design.fleet import design_agent
+    from agents.design.small_gain import has_spanning_tree, strongly_connected
+    from supervisor.design_figures import write_fleet_figure
+    from supervisor.scenario import fleet_design_inputs
+
+    ids = [a.id for a in sc.agents] if agent == -1 else [agent]
+    reports = [design_agent(fleet_design_inputs(sc, i)) for i in ids]
+    order, A = sc.adjacency()
+    leader = next(a.id for a in sc.agents if a.role == "leader")
+    graph = {"strongly_connected": strongly_connected(A),
+             "spanning_tree_from_leader": has_spanning_tree(A, order.index(leader)),
+             "receives_from": {str(k): v for k, v in sc.receives_from().items()}}
+    folder = Path(out) if out else Path("runs") / sc.name / "design"
+    result = {"scenario": sc.name, "delta_bar_s": sc.delta_bar, "graph": graph, "agents": reports,
+              "figures": [str(write_fleet_figure(reports, folder))]}
+    lines = [f"design of {sc.name}: Delta_bar {sc.delta_bar:.3g} s; graph strongly connected "
+             f"{graph['strongly_connected']}, spanning tree from the leader {graph['spanning_tree_from_leader']}"]
+    for r in reports:
+        lines.append(f"  agent {r['id']}: G = {r['neighbours']}, L_fx {r['lipschitz']['L_fx']:.4g}, "
+                     f"L_gw {r['lipschitz']['L_gw']:.4g}, tail from step {r['delay']['tail_from_step']}, "
+                     f"rho_x,Np {r['rho_x'][-1]:.3g}, rho_w,Np {r['rho_w'][-1]:.3g}")
+    emit(result, as_json, "\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -101,3 +101,19 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def write_fleet_figure(reports: list[dict], out: Path) -> Path:
+    """Prediction-error bounds of every agent: own (rho_x) and neighbours' (rho_w) [5.30]-[5.33]."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    for r in reports:
+        ax1.plot(r["rho_x"], "o-", ms=3, label=f"agent {r['id']}")
+        ax2.plot(r["rho_w"], "o-", ms=3, label=f"agent {r['id']} (tail from {r['delay']['tail_from_step']})")
+    ax1.set_title(r"$\rho_{x,l}$ [5.30]")
+    ax2.set_title(r"$\rho_{w,l}$ with compression and delay tail [5.31]-[5.33]")
+    for ax in (ax1, ax2):
+        ax.set_xlabel("prediction step l")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    return _save(fig, out / "fleet_tightening.png")

@@ -78,20 +78,11 @@ class ScenarioError(ValueError):
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        e = exc.errors()[0]
-        field = ".".join(str(p) for p in e["loc"])
-        value = f" (got {e['input']!r})" if "input" in e and not isinstance(e["input"], dict) else ""
-        raise ScenarioError(f"{path}: {field}: {e['msg']}{value}") from None
+    """A single-system scenario (see load_any for either kind)."""
+    sc = load_any(path)
+    if not isinstance(sc, Scenario):
+        raise ScenarioError(f"{path}: a fleet scenario where a single-system one is needed")
+    return sc
 
 
 def design_inputs(sc: Scenario):
@@ -120,3 +111,160 @@ def design_inputs(sc: Scenario):
         boundary_points=d.boundary_points, disturbance_decay=sc.disturbance.decay,
         phi_max=sc.disturbance.phi_max, steps=sc.online.steps, seed=sc.seed,
     )
+
+
+# ---- fleet scenarios (Examples 5.6.1, 5.6.2) --------------------------------------------
+
+
+class FleetDefaults(_Strict):
+    model: str = "auv"
+    params: dict = Field(default_factory=dict)
+    T: float = Field(0.1, gt=0)
+    Np: int = Field(20, ge=2)
+    Nc: int = Field(8, ge=1)
+    Q: list[float]
+    R: list[float]
+    S_factor: float = Field(0.25, ge=0)
+    leader_S_scale: float = Field(1.0, ge=0)
+    filter_constant: float = Field(0.95, gt=0, lt=1)
+
+
+class FleetAgent(_Strict):
+    id: int = Field(ge=0)
+    role: str = Field("follower", pattern="^(leader|follower)$")
+    slot: list[float] = Field(min_length=2, max_length=2)
+    x0: list[float]
+    model: str | None = None
+    params: dict = Field(default_factory=dict)
+    T: float | None = Field(None, gt=0)
+    Np: int | None = Field(None, ge=2)
+    Nc: int | None = Field(None, ge=1)
+
+
+class Reference(_Strict):
+    waypoints: list[list[float]] = Field(min_length=2)
+    speed: float = Field(gt=0)
+
+
+class Graph(_Strict):
+    undirected: list[list[int]] = Field(default_factory=list)
+    directed: list[list[int]] = Field(default_factory=list)  # [from, to]
+
+
+class Delay(_Strict):
+    dist: str = Field("uniform", pattern="^(uniform|normal|pareto|constant)$")
+    low: float = Field(0.0, ge=0)
+    high: float = Field(0.0, ge=0)
+
+
+class Network(_Strict):
+    v_max: float = Field(gt=0)  # Delta_bar = r_min / v_max [5.23] unless threshold is given
+    threshold: float | None = Field(None, gt=0)
+    delay: Delay = Field(default_factory=Delay)
+
+
+class Uncertainty(_Strict):
+    xi_N: float = Field(0.0, ge=0)
+    xi_x: float = Field(0.0, ge=0)
+    e_x: float = Field(0.0, ge=0)
+    e_w: float = Field(0.0, ge=0)
+
+
+class FleetScenario(_Strict):
+    name: str
+    seed: int = 0
+    duration: float = Field(gt=0)
+    r_min: float = Field(gt=0)
+    codec: str = "nn:8"
+    reference: Reference
+    defaults: FleetDefaults
+    agents: list[FleetAgent] = Field(min_length=1)
+    graph: Graph = Field(default_factory=Graph)
+    network: Network
+    uncertainty: Uncertainty = Field(default_factory=Uncertainty)
+
+    @field_validator("agents")
+    @classmethod
+    def _agents(cls, v):
+        ids = [a.id for a in v]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"agent ids must be unique, got {ids}")
+        if sum(a.role == "leader" for a in v) != 1:
+            raise ValueError("exactly one agent must have role = 'leader'")
+        return v
+
+    @property
+    def delta_bar(self) -> float:
+        """The delay threshold Delta_bar: given, or R_min / v_max [5.23]."""
+        return self.network.threshold or self.r_min / self.network.v_max
+
+    def receives_from(self) -> dict[int, list[int]]:
+        """G^i: the agents i receives from, by id (no self loops)."""
+        ids = {a.id for a in self.agents}
+        out: dict[int, set[int]] = {i: set() for i in ids}
+        edges = [(a, b) for a, b in self.graph.directed]
+        edges += [(a, b) for a, b in self.graph.undirected] + [(b, a) for a, b in self.graph.undirected]
+        for src, dst in edges:
+            if src not in ids or dst not in ids:
+                raise ScenarioError(
+                    f"{self.name}: graph: edge [{src}, {dst}] names an unknown agent (ids {sorted(ids)})")
+            if src == dst:
+                raise ScenarioError(f"{self.name}: graph: self loop at agent {src}")
+            out[dst].add(src)
+        return {i: sorted(s) for i, s in out.items()}
+
+    def adjacency(self) -> tuple[list[int], np.ndarray]:
+        """Connectivity matrix Gamma (row i receives from column j), agents in file order."""
+        ids = [a.id for a in self.agents]
+        A = np.zeros((len(ids), len(ids)))
+        for i, js in self.receives_from().items():
+            for j in js:
+                A[ids.index(i), ids.index(j)] = 1.0
+        return ids, A
+
+
+def load_any(path: str | Path) -> Scenario | FleetScenario:
+    """Load a single-system or a fleet scenario (a fleet file has [[agents]])."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    model = FleetScenario if "agents" in data else Scenario
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        field = ".".join(str(p) for p in e["loc"])
+        value = f" (got {e['input']!r})" if "input" in e and not isinstance(e["input"], dict) else ""
+        raise ScenarioError(f"{path}: {field}: {e['msg']}{value}") from None
+
+
+def fleet_design_inputs(sc: FleetScenario, agent_id: int):
+    """One agent of a fleet scenario as Algorithm 8's inputs."""
+    from agents.design.fleet import FleetAgentInputs
+
+    models = {a.id: fleet_model(sc, a) for a in sc.agents}
+    if agent_id not in models:
+        raise ScenarioError(f"{sc.name}: --agent {agent_id}: no such agent (ids {sorted(models)})")
+    spec = next(a for a in sc.agents if a.id == agent_id)
+    u = sc.uncertainty
+    return FleetAgentInputs(
+        id=agent_id, model=models[agent_id], Np=spec.Np or sc.defaults.Np, Nc=spec.Nc or sc.defaults.Nc,
+        neighbours={j: models[j] for j in sc.receives_from()[agent_id]},
+        constrained_states=FLEET_CONSTRAINED_STATES.get(models[agent_id].name, ()),
+        xi_x=u.xi_x, e_x=u.e_x, e_w=u.e_w, xi_N=u.xi_N, delta_bar=sc.delta_bar,
+    )
+
+
+def fleet_model(sc: FleetScenario, a: FleetAgent):
+    from agents.models import build_model
+
+    return build_model(a.model or sc.defaults.model, a.T or sc.defaults.T, {**sc.defaults.params, **a.params})
+
+
+# States with box constraints that can become active in a fleet OCP: the AUV's
+# turn rate (positions, heading and speeds are bounded only nominally).
+FLEET_CONSTRAINED_STATES = {"auv": (5,), "unicycle": ()}

@@ -14,7 +14,7 @@ from agents.design.pipeline import design
 from agents.design.small_gain import GainConstants, gain, has_spanning_tree, laplacian, margins, strongly_connected
 from agents.design.terminal_set import LMI_TOL, Polytope, accepted, terminal_lmi, vertex_systems
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
-from supervisor.scenario import ScenarioError, design_inputs, load_scenario
+from supervisor.scenario import ScenarioError, design_inputs, load_any, load_scenario
 
 SCENARIO = "scenarios/oscillator.toml"
 # IPOPT (Algorithm 5's inner solver) relaxes every bound by bound_relax_factor = 1e-8, relative.
@@ -175,3 +175,26 @@ def test_bad_scenario_field_is_one_line(tmp_path):
     assert r.returncode == 1 and r.stdout == ""
     assert [ln for ln in r.stderr.splitlines() if ln.startswith("dnmpc:")] == [
         f"dnmpc: error: {bad}: agent.Nc: Value error, must not exceed Np = 12 (got 50)"]
+
+
+@pytest.mark.parametrize("scenario,strong", [("scenarios/triangle.toml", True), ("scenarios/v5.toml", False)])
+def test_fleet_design_carries_compression_and_delay(scenario, strong, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", scenario, "--json", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    sc = load_any(scenario)
+    assert out["graph"]["spanning_tree_from_leader"] is True
+    assert out["graph"]["strongly_connected"] is strong
+    assert out["delta_bar_s"] == pytest.approx(sc.r_min / sc.network.v_max)  # [5.23]
+    Np, T, xi_N = sc.defaults.Np, sc.defaults.T, sc.uncertainty.xi_N
+    delta = int(np.ceil(out["delta_bar_s"] / T - 1e-9))
+    for agent in out["agents"]:
+        L_gw = agent["lipschitz"]["L_gw"]
+        assert L_gw == pytest.approx((T + np.sqrt(T**2 + 4)) / 2)  # |[[1, T], [0, 1]]|_2
+        assert agent["delay"]["tail_from_step"] == Np - delta
+        for r in agent["rho_w_per_neighbour"].values():  # no own error here: xi_N, then the g~ tail
+            expected = [xi_N if k < Np - delta else L_gw ** (k - (Np - delta)) * xi_N for k in range(Np + 1)]
+            np.testing.assert_allclose(r, expected, rtol=1e-12)
+        assert len(agent["neighbours"]) == 2
+    assert (tmp_path / "fleet_tightening.png").stat().st_size > 1000
