@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	.venv/bin/dnmpc bench codecs
+	.venv/bin/dnmpc up scenarios/triangle.toml --clock lockstep --seed 1
 
 test: $(STAMP)
 	$(PY) -m ruff check .

@@ -49,9 +49,17 @@ def listener(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
     return SessionConfig(mode=Mode.peer, listen=(endpoint,))
 
 
+# A client waits for its endpoint rather than failing: agents may start before
+# the supervisor listens. open() blocks up to the timeout, retrying meanwhile.
+CONNECT_TIMEOUT_MS = 30_000
+CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
+
+
 def connector(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
-    """A session that connects to ``endpoint`` (an agent's)."""
-    return SessionConfig(mode=Mode.client, connect=(endpoint,))
+    """A session that connects to ``endpoint`` (an agent's), retrying until it listens."""
+    return SessionConfig(mode=Mode.client, connect=(endpoint,),
+                         extra={"connect/exit_on_failure": False, "connect/timeout_ms": CONNECT_TIMEOUT_MS,
+                                "connect/retry": CONNECT_RETRY})
 
 
 def open_session(config: SessionConfig) -> zenoh.Session:
@@ -60,14 +68,14 @@ def open_session(config: SessionConfig) -> zenoh.Session:
 
 
 class Inbox:
-    """Samples of one key expression, queued by the Zenoh thread for the caller's thread."""
+    """Samples of one or more key expressions, queued in arrival order by the Zenoh thread
+    for the caller's thread."""
 
-    def __init__(self, session: zenoh.Session, key: str):
+    def __init__(self, session: zenoh.Session, *keys: str):
         self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
         put = self._queue.put
-        self._sub = session.declare_subscriber(
-            key, lambda sample: put((str(sample.key_expr), sample.payload.to_bytes()))
-        )
+        self._subs = [session.declare_subscriber(
+            key, lambda sample: put((str(sample.key_expr), sample.payload.to_bytes()))) for key in keys]
 
     def get(self, timeout: float | None = None) -> tuple[str, bytes] | None:
         """The next (key, payload), or None when ``timeout`` passes first."""
@@ -86,7 +94,8 @@ class Inbox:
                 return out
 
     def close(self) -> None:
-        self._sub.undeclare()
+        for sub in self._subs:
+            sub.undeclare()
 
 
 def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:

@@ -11,6 +11,7 @@ import json
 import sys
 
 import typer
+import zenoh
 from typer._click.exceptions import NoArgsIsHelpError  # typer vendors click; no public alias
 from typer.exceptions import TyperException
 
@@ -154,10 +155,99 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
     emit(result, as_json, "\n".join(lines))
 
 
+def _fleet(scenario: str):
+    from supervisor.scenario import FleetScenario, load_any
+
+    sc = load_any(scenario)
+    if not isinstance(sc, FleetScenario):
+        raise ExitError(f"{scenario}: a single-system scenario; `dnmpc design` runs it")
+    return sc
+
+
+def _logging() -> None:
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
+
+
+@app.command("supervisor")
+def supervisor_cmd(
+    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    listen: str = typer.Option("tcp/127.0.0.1:7447", "--listen", help="Zenoh endpoint the agents connect to."),
+    run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
+    out: str = typer.Option("runs/last", "--out", help="Run directory."),
+    seed: int = typer.Option(-1, "--seed", help="Seed of delays and noise (default: the scenario's)."),
+    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds (default: the scenario's)."),
+) -> None:
+    """The supervisor alone: plants, network emulator, reference clock (lockstep)."""
+    import os
+    from pathlib import Path
+
+    from supervisor import run as sup_run
+    from supervisor.fleet_config import supervisor_config
+    from supervisor.summary import write_summary
+
+    _logging()
+    sc = _fleet(scenario)
+    seed = sc.seed if seed < 0 else seed
+    cfg = supervisor_config(sc, listen, run, Path(out), seed, duration)
+    core = sup_run.main(cfg)
+    s = write_summary(Path(out), sc, seed, "lockstep", core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
+    print(f"run {sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s, min separation "
+          f"{s['min_separation']:.2f} (R_min {s['r_min']}), collisions {s['collisions']}, packets {s['packets']}",
+          file=sys.stderr)
+
+
+@app.command("agent")
+def agent_cmd(
+    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    agent_id: int = typer.Option(..., "--id", help="Agent id in the scenario."),
+    connect: str = typer.Option("tcp/127.0.0.1:7447", "--connect", help="The supervisor's Zenoh endpoint."),
+    run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
+) -> None:
+    """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
+    from agents import process
+    from supervisor.fleet_config import agent_config
+
+    _logging()
+    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run))
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command("up")
+def up_cmd(
+    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    clock: str = typer.Option("lockstep", "--clock", help="lockstep (wall: not yet)."),
+    seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
+    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
+    out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+) -> None:
+    """Launch the supervisor and every agent as separate OS processes; write the run directory."""
+    from pathlib import Path
+
+    from supervisor.launcher import up
+
+    if clock != "lockstep":
+        raise ExitError(f"--clock: {clock!r} not available yet (allowed: lockstep)")
+    sc = _fleet(scenario)
+    seed = sc.seed if seed < 0 else seed
+    folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
+    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder)
+    summary = folder / "summary.json"
+    if summary.exists():
+        print(summary.read_text())
+    if code:
+        raise typer.Exit(code)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: one line per error, never a traceback."""
     try:
-        app(args=argv, prog_name="dnmpc", standalone_mode=False)
+        # Outside standalone mode click returns typer.Exit's code instead of raising it.
+        rv = app(args=argv, prog_name="dnmpc", standalone_mode=False)
+        if isinstance(rv, int):
+            return rv
     except typer.Exit as exc:
         return exc.exit_code
     except NoArgsIsHelpError as exc:
@@ -169,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     except (typer.Abort, KeyboardInterrupt):
         print("dnmpc: interrupted", file=sys.stderr)
         return 130
-    except (ExitError, ValueError, OSError, RuntimeError) as exc:
+    except (ExitError, ValueError, OSError, RuntimeError, zenoh.ZError) as exc:
         print(f"dnmpc: error: {exc}", file=sys.stderr)
         return 1
     return 0

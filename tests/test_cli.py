@@ -35,3 +35,11 @@ def test_bench_codecs_json_is_one_object():
         assert row["n"] == 6 and row["np"] in (20, 40)
         assert row["raw_bytes"] == 8 * 6 * row["np"]
         assert row["reduction"] == pytest.approx(1 - row["bytes"] / row["raw_bytes"], abs=1e-4)
+
+
+def test_exit_codes_of_commands_reach_the_shell(tmp_path):
+    """A command that ends with typer.Exit(code) must exit with that code, not 0."""
+    r = dnmpc("design", "scenarios/v5.toml", "--agent", "9")
+    assert r.returncode == 1 and "no such agent" in r.stderr
+    r = dnmpc("up", "scenarios/oscillator.toml")
+    assert r.returncode == 1 and "single-system scenario" in r.stderr

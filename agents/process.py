@@ -1,0 +1,190 @@
+"""One agent as an OS process (Algorithm 7, online part), lockstep with the supervisor.
+
+Every measurement (one per own sampling instant): take the deliveries it
+announces, decode them, keep each neighbour's latest plan and the leader's
+(directly or relayed, hop count kept), solve the OCP, publish the compressed
+plan (relaying the leader's), then the control. A bad packet is counted and
+dropped, never fatal. Without a measurement for ``silence_s`` the agent
+stops and says so (the supervisor is gone).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.controller import Controller, Source
+from agents.models.base import VehicleModel
+from agents.neighbours import constant_velocity_tail, resample
+from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
+from agents.reference import WaypointPath, unwrap_heading
+from bus.codecs import Trajectory, codec_by_id, codec_from_spec
+from bus.keys import RunKeys
+from bus.messages import Control, MessageError, decode_measurement, encode_control
+from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
+from bus.session import Inbox, connector, open_session, publisher
+
+log = logging.getLogger("dnmpc.agent")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    id: int
+    run: str
+    endpoint: str
+    model: VehicleModel
+    Np: int
+    Nc: int
+    Q: np.ndarray
+    R: np.ndarray
+    S: tuple[np.ndarray, ...]  # one per neighbour, in ``neighbours`` order
+    neighbours: tuple[int, ...]  # G^i: the agents i receives from
+    align: np.ndarray  # (M, nz) a^ij = slot_j - slot_i on the positions [5.95]
+    leader: int
+    slot: np.ndarray  # own formation position relative to the leader
+    reference: WaypointPath
+    u_cruise: np.ndarray  # trim input of the cruise speed: the terminal law's u_ref
+    collision: CollisionSpec
+    codec: str
+    delta_bar: float  # packets older than this are ignored [5.23]
+    silence_s: float = 30.0
+
+
+@dataclass
+class _Known:
+    traj: Trajectory
+    stamp: float
+    hops: int
+
+
+def _trajectory(plan: Plan) -> Trajectory:
+    return codec_by_id(plan.codec_id, plan.codec_param).decode(plan.payload, plan.sample_times(), plan.n)
+
+
+class Agent:
+    def __init__(self, cfg: AgentConfig):
+        self.cfg = cfg
+        pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S,
+                        collision=cfg.collision, constrained_states=(5,) if cfg.model.name == "auv" else ())
+        self.controller = Controller(OcpSolver(pb))
+        self.codec = codec_from_spec(cfg.codec)
+        self.plans: dict[int, _Known] = {}
+        self.leader_plan: _Known | None = None
+        self.leader_packet_plan: tuple[Plan, int] | None = None  # what we relay: the plan and its hops
+        self.counts: Counter[str] = Counter()
+        self.seq = 0
+
+    def receive(self, data: bytes, now: float) -> None:
+        """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
+        try:
+            pkt = decode_packet(data)
+        except PacketError as exc:
+            self.counts["rejected"] += 1
+            log.warning("agent %d: packet rejected: %s", self.cfg.id, exc)
+            return
+        if now - pkt.plan.stamp > self.cfg.delta_bar:
+            self.counts["stale"] += 1
+            return
+        self.counts["received"] += 1
+        known = _Known(_trajectory(pkt.plan), pkt.plan.stamp, 1)
+        if pkt.agent_id in self.cfg.neighbours:
+            old = self.plans.get(pkt.agent_id)
+            if old is None or old.stamp < known.stamp:
+                self.plans[pkt.agent_id] = known
+        candidates = []
+        if pkt.agent_id == self.cfg.leader:
+            candidates.append((pkt.plan, 1))
+        if pkt.relay is not None and pkt.relay.origin == self.cfg.leader:
+            candidates.append((pkt.relay.plan, pkt.relay.hops + 1))
+        for plan, hops in candidates:
+            if self.leader_plan is None or plan.stamp > self.leader_plan.stamp:
+                self.leader_plan = _Known(_trajectory(plan), plan.stamp, hops)
+                self.leader_packet_plan = (plan, hops)
+
+    def goal(self, t: float, z0: np.ndarray) -> np.ndarray:
+        cfg = self.cfg
+        times = t + cfg.model.T * np.arange(cfg.Np + 1)
+        if cfg.id == cfg.leader:
+            g = cfg.reference(times)
+        elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
+            g, _ = resample(self.leader_plan.traj, times)
+            g = g.copy()
+            g[:, :2] += cfg.slot
+        else:  # nothing heard from the leader yet: keep going as we are
+            g = constant_velocity_tail(z0, times - t)
+        return unwrap_heading(g, z0[2])
+
+    def step(self, t: float, x: np.ndarray) -> tuple[Control, bytes]:
+        cfg = self.cfg
+        mdl = cfg.model
+        z0 = np.asarray(mdl.output(x, cfg.u_cruise)).ravel()
+        times = t + mdl.T * np.arange(cfg.Np + 1)
+        neigh = np.zeros((len(cfg.neighbours), cfg.Np + 1, mdl.nz))
+        active = np.zeros(len(cfg.neighbours))
+        for s, j in enumerate(cfg.neighbours):
+            known = self.plans.get(j)
+            if known is not None and t - known.stamp <= cfg.delta_bar:
+                neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
+                active[s] = 1.0
+        sp = StepParams(x0=x, goal=self.goal(t, z0), u_ref=cfg.u_cruise,
+                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=cfg.align)
+        step = self.controller.step(sp)
+        plan_z = step.solution.outputs
+        payload = self.codec.encode(times, plan_z)
+        back = self.codec.decode(payload, times, mdl.nz)(times)
+        codec_error = float(np.max(np.abs(back[:, :2] - plan_z[:, :2])))
+        plan = Plan(stamp=float(t), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=self.codec.codec_id,
+                    codec_param=self.codec.param, payload=payload)
+        relay = None
+        if cfg.id != cfg.leader and self.leader_packet_plan is not None:
+            p, hops = self.leader_packet_plan
+            relay = Relay(origin=cfg.leader, hops=hops, plan=p)
+        pkt = Packet(agent_id=cfg.id, seq=self.seq, plan=plan, relay=relay)
+        self.seq += 1
+        cost = step.solution.cost if step.source is Source.optimal else float("nan")
+        return Control(step=0, u=tuple(step.u), source=str(step.source), solve_ms=step.solve_ms, cost=cost,
+                       codec_error=codec_error), encode_packet(pkt)
+
+
+def main(cfg: AgentConfig) -> int:
+    keys = RunKeys(cfg.run)
+    agent = Agent(cfg)
+    with open_session(connector(cfg.endpoint)) as session:
+        measurements = Inbox(session, keys.measure(cfg.id))
+        deliveries = Inbox(session, keys.deliver(cfg.id))
+        plan_pub = publisher(session, keys.plan(cfg.id))
+        control_pub = publisher(session, keys.control(cfg.id))
+        token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
+        log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
+        code = 0
+        while True:
+            item = measurements.get(timeout=cfg.silence_s)
+            if item is None:
+                log.error("agent %d: no measurement for %.0f s: supervisor lost, stopping (thrust off)",
+                          cfg.id, cfg.silence_s)
+                code = 3
+                break
+            try:
+                m = decode_measurement(item[1])
+            except MessageError as exc:
+                agent.counts["bad_measurements"] += 1
+                log.warning("agent %d: measurement rejected: %s", cfg.id, exc)
+                continue
+            if m.stop:
+                break
+            for _ in range(m.n_deliveries):  # lockstep: what is due is announced
+                d = deliveries.get(timeout=cfg.silence_s)
+                if d is None:
+                    agent.counts["missing_deliveries"] += 1
+                    break
+                agent.receive(d[1], m.t_ref)
+            control, packet = agent.step(m.t_ref, np.asarray(m.x))
+            plan_pub.put(packet)
+            control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+        token.undeclare()
+    log.info("agent %d done: %s", cfg.id, dict(agent.counts))
+    return code

@@ -1,0 +1,102 @@
+"""Control-plane messages between the supervisor and agents (msgpack, versioned, checked).
+
+    Measurement  supervisor -> agent i, at each of i's sampling instants:
+                 [version, "m", step, t_ref, x, n_deliveries, stop]
+                 n_deliveries: how many plan deliveries were published to i since the
+                 previous measurement, so the agent knows what is due before it solves
+                 (lockstep: deliveries are released by simulated time).
+    Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error]
+                 codec_error: the largest position error of the plan just sent, as decoded
+
+Decoding raises only MessageError, naming the field at fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import msgpack
+
+VERSION = 1
+
+
+class MessageError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Measurement:
+    step: int
+    t_ref: float
+    x: tuple[float, ...]
+    n_deliveries: int
+    stop: bool = False
+
+
+@dataclass(frozen=True)
+class Control:
+    step: int
+    u: tuple[float, ...]
+    source: str
+    solve_ms: float
+    cost: float
+    codec_error: float = 0.0
+
+
+def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
+    if not isinstance(v, list) or not 1 <= len(v) <= 64:
+        raise MessageError(f"{field}: expected 1..64 numbers")
+    out = []
+    for x in v:
+        if not isinstance(x, float | int) or isinstance(x, bool) or (not allow_nan and not math.isfinite(x)):
+            raise MessageError(f"{field}: expected finite numbers, got {x!r}")
+        out.append(float(x))
+    return tuple(out)
+
+
+def encode_measurement(m: Measurement) -> bytes:
+    return msgpack.packb([VERSION, "m", m.step, float(m.t_ref), [float(v) for v in m.x], m.n_deliveries, m.stop])
+
+
+def encode_control(c: Control) -> bytes:
+    return msgpack.packb([VERSION, "c", c.step, [float(v) for v in c.u], c.source, float(c.solve_ms),
+                          float(c.cost), float(c.codec_error)])
+
+
+def _body(data: bytes, kind: str, size: int) -> list:
+    try:
+        body = msgpack.unpackb(data, raw=False)
+    except Exception as exc:
+        raise MessageError(f"message: not msgpack ({type(exc).__name__})") from None
+    if not isinstance(body, list) or len(body) != size:
+        raise MessageError(f"message: expected an array of {size} fields")
+    if body[0] != VERSION:
+        raise MessageError(f"version: {body[0]!r} not supported (supported: {VERSION})")
+    if body[1] != kind:
+        raise MessageError(f"kind: expected {kind!r}, got {body[1]!r}")
+    if not isinstance(body[2], int) or isinstance(body[2], bool) or body[2] < 0:
+        raise MessageError(f"step: expected a non-negative integer, got {body[2]!r}")
+    return body
+
+
+def decode_measurement(data: bytes) -> Measurement:
+    _, _, step, t_ref, x, n, stop = _body(data, "m", 7)
+    if not isinstance(t_ref, float) or not math.isfinite(t_ref):
+        raise MessageError(f"t_ref: expected a finite number, got {t_ref!r}")
+    if not isinstance(n, int) or n < 0:
+        raise MessageError(f"n_deliveries: expected a non-negative integer, got {n!r}")
+    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop))
+
+
+def decode_control(data: bytes) -> Control:
+    _, _, step, u, source, solve_ms, cost, codec_error = _body(data, "c", 8)
+    if not isinstance(source, str) or len(source) > 32:
+        raise MessageError(f"source: expected a short string, got {source!r}")
+    if not isinstance(solve_ms, float) or not math.isfinite(solve_ms):
+        raise MessageError("solve_ms: expected a finite number")
+    if not isinstance(cost, float):
+        raise MessageError("cost: expected a number")
+    if not isinstance(codec_error, float) or not math.isfinite(codec_error):
+        raise MessageError("codec_error: expected a finite number")
+    return Control(step=step, u=_floats("u", u), source=source, solve_ms=solve_ms, cost=cost, codec_error=codec_error)

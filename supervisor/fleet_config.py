@@ -1,0 +1,83 @@
+"""Fleet scenario -> the configurations of the agent processes and of the supervisor."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from agents.models import build_model
+from agents.ocp import CollisionSpec
+from agents.process import AgentConfig
+from agents.reference import WaypointPath
+from supervisor.network.link_model import LinkModel
+from supervisor.run import PlantSpec, SupervisorConfig
+from supervisor.scenario import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
+
+# Fine integration step of the true plants; every agent's T must be a multiple of it.
+PLANT_STEP_S = 0.01
+
+
+def _spec(sc: FleetScenario, agent_id: int):
+    for a in sc.agents:
+        if a.id == agent_id:
+            return a
+    raise ScenarioError(f"{sc.name}: --id {agent_id}: no such agent (ids {[a.id for a in sc.agents]})")
+
+
+def _leader(sc: FleetScenario) -> int:
+    return next(a.id for a in sc.agents if a.role == "leader")
+
+
+def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
+    a = _spec(sc, agent_id)
+    d = sc.defaults
+    model = fleet_model(sc, a)
+    nz = model.nz
+    Q = np.diag(d.Q)
+    neighbours = tuple(sc.receives_from()[agent_id])
+    leader = _leader(sc)
+    slots = {b.id: np.asarray(b.slot, dtype=float) for b in sc.agents}
+    S = []
+    align = np.zeros((len(neighbours), nz))
+    for k, j in enumerate(neighbours):
+        scale = d.leader_S_scale if agent_id == leader else 1.0
+        S.append(scale * d.S_factor * Q)
+        align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
+    mu1 = model.params.get("mu1", 0.0)
+    u_cruise = np.clip(np.full(model.m, mu1 * sc.reference.speed / 2), model.u_lower, model.u_upper)
+    return AgentConfig(
+        id=agent_id, run=run, endpoint=endpoint, model=model, Np=a.Np or d.Np, Nc=a.Nc or d.Nc, Q=Q,
+        R=np.diag(d.R), S=tuple(S), neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
+        reference=WaypointPath(sc.reference.waypoints, sc.reference.speed), u_cruise=u_cruise,
+        collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
+        delta_bar=sc.delta_bar,
+    )
+
+
+def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
+                      duration: float | None) -> SupervisorConfig:
+    plants = []
+    for a in sc.agents:
+        model = fleet_model(sc, a)
+        ratio = model.T / PLANT_STEP_S
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ScenarioError(f"{sc.name}: agents[{a.id}].T: {model.T} is not a multiple of {PLANT_STEP_S} s")
+        plant = build_model(a.model or sc.defaults.model, PLANT_STEP_S, {**sc.defaults.params, **a.params})
+        x0 = np.asarray(a.x0, dtype=float)
+        if x0.shape != (model.n,):
+            raise ScenarioError(f"{sc.name}: agents[{a.id}].x0: expected {model.n} numbers, got {x0.size}")
+        plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, slot=np.asarray(a.slot, dtype=float),
+                                x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
+                                u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ())))
+    receivers: dict[int, list[int]] = {a.id: [] for a in sc.agents}
+    for dst, srcs in sc.receives_from().items():
+        for src in srcs:
+            receivers[src].append(dst)
+    dl = sc.network.delay
+    link = LinkModel(dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar)
+    links = {(src, dst): link for src, dsts in receivers.items() for dst in dsts}
+    return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
+                            duration=duration if duration is not None else sc.duration, plants=tuple(plants),
+                            receivers=receivers, links=links, leader=_leader(sc), r_min=sc.r_min, seed=seed,
+                            record_every=round(0.1 / PLANT_STEP_S))

@@ -1,0 +1,100 @@
+"""`dnmpc up`: the supervisor and one OS process per agent, compose-style.
+
+Children are started with subprocess (never fork after Zenoh or torch load),
+their output is prefixed line by line, a dead child stops the whole run, and
+Ctrl-C stops everything cleanly: SIGINT first, SIGKILL after a grace period.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+GRACE_S = 10.0
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _pump(proc: subprocess.Popen, prefix: str) -> None:
+    for line in proc.stdout:
+        sys.stderr.write(f"{prefix} {line}")
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + GRACE_S
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path) -> int:
+    endpoint = free_endpoint()
+    run = f"{name}-{seed}-{os.getpid()}"
+    cli = [sys.executable, "-m", "supervisor.cli"]
+    sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
+               "--seed", str(seed)] + (["--duration", str(duration)] if duration is not None else [])
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    roles = [("supervisor", 0, sup_cmd)] + [
+        ("agent", i, [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run])
+        for i in agent_ids]
+    procs, threads = [], []
+    for role, i, cmd in roles:
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
+        t = threading.Thread(target=_pump, args=(p, prefix), daemon=True)
+        t.start()
+        procs.append(p)
+        threads.append(t)
+    sup = procs[0]
+    code = 0
+    try:
+        while sup.poll() is None:
+            dead = [(r, i, p.returncode) for (r, i, _), p in zip(roles[1:], procs[1:], strict=True)
+                    if p.poll() is not None]
+            if dead:
+                r, i, rc = dead[0]
+                sys.stderr.write(f"dnmpc up: {r} {i} exited with code {rc}; stopping the run\n")
+                code = 1
+                break
+            time.sleep(0.1)
+        if sup.returncode not in (None, 0):
+            code = 1
+        if code == 0:
+            for p in procs[1:]:  # agents stop on the supervisor's stop message
+                try:
+                    p.wait(timeout=GRACE_S)
+                except subprocess.TimeoutExpired:
+                    pass
+    except KeyboardInterrupt:
+        sys.stderr.write("dnmpc up: interrupted, stopping every process\n")
+        code = 130
+    finally:
+        _stop(procs)
+        for t in threads:
+            t.join(timeout=2)
+    if code == 0 and any(p.returncode != 0 for p in procs):
+        code = 1
+    summary_path = out / "summary.json"
+    if summary_path.exists():
+        summary = json.loads(summary_path.read_text())
+        summary["processes"] = [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode}
+                                for (r, i, _), p in zip(roles, procs, strict=True)]
+        summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+    return code

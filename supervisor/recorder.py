@@ -1,0 +1,30 @@
+"""The run's event log, written as the run goes: one JSON object per line, flushed per event,
+so a crash keeps everything up to it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+class Recorder:
+    def __init__(self, path: Path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = path.open("w", buffering=1)  # line-buffered: one write per event reaches the file
+
+    def event(self, kind: str, **fields) -> None:
+        self._f.write(json.dumps({"ev": kind, **fields}) + "\n")
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def read_events(path: Path) -> list[dict]:
+    """Every complete line of an event log (a crash may leave the last one truncated)."""
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return out

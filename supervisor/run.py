@@ -1,0 +1,188 @@
+"""The supervisor process: true plants, network emulator, reference clock (lockstep).
+
+Simulated time advances in fine steps h. At each agent's sampling instant it
+first releases the deliveries due by then (released by simulated time, so
+none overtakes an agent's solve), then sends the agent its measurement,
+which announces how many deliveries to take, and waits until every due
+agent has answered with its plan and control. Each plan is carried along
+every graph edge from its sender with a delay sampled per directed link;
+delays above Delta_bar lose the packet [5.23]. Plants integrate the TRUE
+dynamics with zero-order-hold controls between instants.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bus.keys import RunKeys
+from bus.messages import Measurement, MessageError, decode_control, encode_measurement
+from bus.packet import PacketError, decode_packet
+from bus.session import Inbox, listener, open_session, publisher
+from supervisor.network.link_model import Fate, LinkModel
+from supervisor.recorder import Recorder
+
+log = logging.getLogger("dnmpc.supervisor")
+
+READY_TIMEOUT_S = 60.0
+ANSWER_TIMEOUT_S = 30.0
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    id: int
+    T: float
+    plant: object  # VehicleModel at the fine step h (true parameters)
+    x0: np.ndarray
+    slot: np.ndarray
+    x_lower: np.ndarray
+    x_upper: np.ndarray
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    constrained: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    run: str
+    endpoint: str
+    out: Path
+    h: float
+    duration: float
+    plants: tuple[PlantSpec, ...]
+    receivers: dict[int, list[int]]  # sender -> agents that receive from it
+    links: dict[tuple[int, int], LinkModel]  # (from, to)
+    leader: int
+    r_min: float
+    seed: int
+    record_every: int  # fine steps between recorded states
+
+
+def main(cfg: SupervisorConfig) -> dict:
+    keys = RunKeys(cfg.run)
+    rng = np.random.default_rng(cfg.seed)
+    rec = Recorder(cfg.out / "events.jsonl")
+    ids = [p.id for p in cfg.plants]
+    period = {p.id: round(p.T / cfg.h) for p in cfg.plants}
+    x = {p.id: np.asarray(p.x0, dtype=float) for p in cfg.plants}
+    u = {p.id: np.clip(np.zeros(p.u_lower.size), p.u_lower, p.u_upper) for p in cfg.plants}
+    spec = {p.id: p for p in cfg.plants}
+    stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0, "rejected": 0}
+    delays, solve_ms, codec_err, sources = [], [], [], []
+    min_sep, collisions, violations = math.inf, 0, 0
+    pending: list[tuple[float, int, int, bytes]] = []
+    seq = 0
+    wall0 = time.perf_counter()
+    n_steps = round(cfg.duration / cfg.h)
+    with open_session(listener(cfg.endpoint)) as session:
+        inbox = Inbox(session, keys.plans(), keys.controls())
+        measure = {i: publisher(session, keys.measure(i)) for i in ids}
+        deliver = {i: publisher(session, keys.deliver(i)) for i in ids}
+        alive = session.liveliness().declare_subscriber(keys.alive_all(), history=True)
+        ready, deadline = set(), time.monotonic() + READY_TIMEOUT_S
+        while len(ready) < len(ids):  # ready handshake: every agent's liveliness token
+            sample = alive.try_recv()
+            if sample is None:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"supervisor: agents {sorted(set(ids) - ready)} not ready "
+                                       f"within {READY_TIMEOUT_S:.0f} s")
+                time.sleep(0.01)
+                continue
+            if str(sample.kind) == "SampleKind.PUT" and "/alive/agent/" in str(sample.key_expr):
+                ready.add(keys.parse_id(str(sample.key_expr)))
+        log.info("supervisor: %d agents ready, running %.1f s in lockstep", len(ids), cfg.duration)
+        rec.event("start", ids=ids, pid=os.getpid())
+        announced = {i: 0 for i in ids}
+        for n in range(n_steps + 1):
+            t = n * cfg.h
+            while pending and pending[0][0] <= t + 1e-12:
+                _, _, dst, data = heapq.heappop(pending)
+                deliver[dst].put(data)
+                announced[dst] += 1
+            due = [i for i in ids if n % period[i] == 0]
+            if due and n < n_steps:
+                for i in due:
+                    measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(x[i]),
+                                                                  n_deliveries=announced[i])))
+                    announced[i] = 0
+                waiting = {("plan", i) for i in due} | {("control", i) for i in due}
+                while waiting:
+                    item = inbox.get(timeout=ANSWER_TIMEOUT_S)
+                    if item is None:
+                        raise RuntimeError(f"supervisor: no answer from agents "
+                                           f"{sorted({i for _, i in waiting})} at t = {t:.2f} s")
+                    key, data = item
+                    sender = keys.parse_id(key)
+                    if "/plan/" in key:
+                        waiting.discard(("plan", sender))
+                        stats["sent"] += 1
+                        try:  # validated here too: a malformed packet is counted, never carried
+                            pkt = decode_packet(data)
+                        except PacketError as exc:
+                            stats["rejected"] += 1
+                            log.warning("supervisor: packet of agent %d rejected: %s", sender, exc)
+                            continue
+                        plans = 1 + (pkt.relay is not None)
+                        for dst in cfg.receivers.get(sender, []):
+                            fate, delay = cfg.links[(sender, dst)].sample(rng)
+                            stats[str(fate)] += 1
+                            rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
+                                      plans=plans, np=pkt.plan.np, n=pkt.plan.n)
+                            if fate is Fate.delivered:
+                                delays.append(delay)
+                                seq += 1
+                                heapq.heappush(pending, (t + delay, seq, dst, data))
+                    else:
+                        try:
+                            c = decode_control(data)
+                        except MessageError as exc:
+                            stats["rejected"] += 1
+                            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
+                            continue
+                        waiting.discard(("control", sender))
+                        ps = spec[sender]
+                        u[sender] = np.clip(np.asarray(c.u), ps.u_lower, ps.u_upper)
+                        solve_ms.append(c.solve_ms)
+                        codec_err.append(c.codec_error)
+                        sources.append(c.source)
+                        rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
+                                  cost=None if math.isnan(c.cost) else c.cost)
+            if n % cfg.record_every == 0:
+                rec.event("state", t=t, x={str(i): x[i].tolist() for i in ids})
+            pos = [x[i][:2] for i in ids]
+            for a in range(len(ids)):
+                for b in range(a + 1, len(ids)):
+                    d = float(np.linalg.norm(pos[a] - pos[b]))
+                    min_sep = min(min_sep, d)
+                    collisions += d < cfg.r_min
+            for i in ids:
+                ps = spec[i]
+                rows = list(ps.constrained)
+                if np.any(x[i][rows] < ps.x_lower[rows] - 1e-6) or np.any(x[i][rows] > ps.x_upper[rows] + 1e-6):
+                    violations += 1
+            if n < n_steps:
+                for i in ids:
+                    x[i] = spec[i].plant.step(x[i], u[i])
+        for i in ids:
+            measure[i].put(encode_measurement(Measurement(step=n_steps, t_ref=n_steps * cfg.h, x=tuple(x[i]),
+                                                          n_deliveries=0, stop=True)))
+        inbox.close()
+    rec.event("stop", t=n_steps * cfg.h)
+    rec.close()
+    wall = time.perf_counter() - wall0
+    pct = lambda v, q: float(np.percentile(v, q)) if len(v) else None  # noqa: E731
+    return {
+        "sim_time_s": n_steps * cfg.h, "wall_time_s": wall, "min_separation": min_sep, "r_min": cfg.r_min,
+        "collisions": int(collisions), "constraint_violations": int(violations), "packets": stats,
+        "delay_s": {"p50": pct(delays, 50), "p95": pct(delays, 95), "max": max(delays) if delays else None},
+        "solve_ms": {"p50": pct(solve_ms, 50), "p95": pct(solve_ms, 95), "max": max(solve_ms) if solve_ms else None},
+        "solver_failures": int(sum(s != "optimal" for s in sources)), "solves": len(sources),
+        "codec_max_error": max(codec_err) if codec_err else None,
+    }

@@ -1,0 +1,93 @@
+"""Real fleet runs: `dnmpc up` starts the supervisor and one OS process per agent on loopback Zenoh."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from supervisor.recorder import read_events
+from supervisor.scenario import load_any
+
+RUN_TIMEOUT_S = 300
+
+
+def up(scenario: str, out: Path, duration: float) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "supervisor.cli", "up", scenario, "--duration", str(duration),
+                           "--out", str(out)], capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+
+
+@pytest.fixture(scope="module")
+def v5_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("v5")
+    r = up("scenarios/v5.toml", out, 3.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out, json.loads((out / "summary.json").read_text()), read_events(out / "events.jsonl")
+
+
+def test_packets_flow_only_along_graph_edges(v5_run):
+    out, summary, events = v5_run
+    sc = load_any("scenarios/v5.toml")
+    allowed = {(src, dst) for dst, srcs in sc.receives_from().items() for src in srcs}
+    seen = {(e["src"], e["dst"]) for e in events if e["ev"] == "packet"}
+    assert seen == allowed  # every edge used, no other pair: 2 -> 4 yes, 4 -> 2 no
+    assert (4, 2) not in seen and (2, 4) in seen
+
+
+def test_summary_contract_and_processes(v5_run):
+    _, s, _ = v5_run
+    for key in ("scenario", "seed", "clock", "n_agents", "sim_time_s", "wall_time_s", "min_separation", "r_min",
+                "collisions", "constraint_violations", "formation_error", "packets", "delay_s", "solve_ms",
+                "deadline_misses", "solver_failures", "compression", "small_gain", "processes"):
+        assert key in s
+    pids = [p["pid"] for p in s["processes"]]
+    assert len(pids) == 6 and len(set(pids)) == 6 and os.getpid() not in pids
+    assert sorted(p["id"] for p in s["processes"] if p["role"] == "agent") == [1, 2, 3, 4, 5]
+    assert all(p["exit_code"] == 0 for p in s["processes"])
+    # Delays are what the scenario asked for: U(0.1, 0.6) s, all below Delta_bar = 1.67 s.
+    assert 0.1 <= s["delay_s"]["p50"] <= 0.6 and s["delay_s"]["max"] <= 0.6
+    assert s["packets"]["delivered"] > 0 and s["packets"]["lost_threshold"] == 0
+    assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
+    for pid in pids:  # every process is gone
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
+    text = Path("scenarios/triangle.toml").read_text()
+    text = text.replace('delay = { dist = "uniform", low = 0.1, high = 0.6 }',
+                        'delay = { dist = "uniform", low = 2.0, high = 3.0 }')
+    assert "low = 2.0" in text
+    scenario = tmp_path / "lossy.toml"
+    scenario.write_text(text)
+    r = up(str(scenario), tmp_path / "run", 3.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    p = s["packets"]
+    assert p["delivered"] == 0 and p["lost_threshold"] == 2 * p["sent"]  # two receivers per sender
+    assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
+
+
+def test_killing_an_agent_stops_the_run(tmp_path):
+    """The launcher notices a dead agent, stops every process and exits non-zero."""
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml",
+                             "--duration", "120", "--out", str(tmp_path)], stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    agent_pid = None
+    for line in proc.stderr:  # wait on the event (an agent says it is ready), not on a fixed sleep
+        if "[agent 2] agent 2 ready (pid" in line:
+            agent_pid = int(line.rsplit("pid ", 1)[1].rstrip(")\n"))
+            break
+        assert time.monotonic() < deadline
+    assert agent_pid is not None
+    os.kill(agent_pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
+    assert proc.returncode == 1
+    assert "dnmpc up: agent 2 exited with code -9; stopping the run" in err
