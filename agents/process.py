@@ -51,6 +51,7 @@ class AgentConfig:
     collision: CollisionSpec
     codec: str
     delta_bar: float  # packets older than this are ignored [5.23]
+    constraint_margin: float = 0.0  # rho_x of the online OCP at every step (decisions D15)
     silence_s: float = 30.0
 
 
@@ -131,7 +132,8 @@ class Agent:
                 neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
                 active[s] = 1.0
         sp = StepParams(x0=x, goal=self.goal(t, z0), u_ref=cfg.u_cruise,
-                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=cfg.align)
+                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=cfg.align,
+                        rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
         step = self.controller.step(sp)
         plan_z = step.solution.outputs
         payload = self.codec.encode(times, plan_z)

@@ -241,6 +241,19 @@ def up_cmd(
         raise typer.Exit(code)
 
 
+@app.command("report")
+def report_cmd(run_dir: str = typer.Argument(..., help="A run directory written by `dnmpc up`.")) -> None:
+    """Regenerate a run's figures and its HTML page from its event log and summary."""
+    from pathlib import Path
+
+    from supervisor.report import write_report
+
+    if not (Path(run_dir) / "events.jsonl").exists():
+        raise ExitError(f"{run_dir}: not a run directory (no events.jsonl)")
+    for f in write_report(Path(run_dir)):
+        print(f, file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script: one line per error, never a traceback."""
     try:

@@ -51,7 +51,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         R=np.diag(d.R), S=tuple(S), neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
         reference=WaypointPath(sc.reference.waypoints, sc.reference.speed), u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
-        delta_bar=sc.delta_bar,
+        delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
     )
 
 

@@ -17,6 +17,8 @@ import threading
 import time
 from pathlib import Path
 
+from supervisor.report import write_report
+
 GRACE_S = 10.0
 
 
@@ -97,4 +99,9 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
         summary["processes"] = [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode}
                                 for (r, i, _), p in zip(roles, procs, strict=True)]
         summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+    if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened
+        try:
+            write_report(out)
+        except ValueError as exc:
+            sys.stderr.write(f"dnmpc up: no report: {exc}\n")
     return code

@@ -33,6 +33,7 @@ log = logging.getLogger("dnmpc.supervisor")
 
 READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
+PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,15 @@ def main(cfg: SupervisorConfig) -> dict:
         log.info("supervisor: %d agents ready, running %.1f s in lockstep", len(ids), cfg.duration)
         rec.event("start", ids=ids, pid=os.getpid())
         announced = {i: 0 for i in ids}
+        progress_every = round(PROGRESS_EVERY_S / cfg.h)
+        run0 = time.perf_counter()
         for n in range(n_steps + 1):
             t = n * cfg.h
+            if n and n % progress_every == 0:
+                lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
+                log.info("t %6.1f / %.1f s  real-time factor %5.2f  min separation %6.2f  packets lost %d / %d",
+                         t, cfg.duration, t / (time.perf_counter() - run0), min_sep, lost,
+                         lost + stats["delivered"])
             while pending and pending[0][0] <= t + 1e-12:
                 _, _, dst, data = heapq.heappop(pending)
                 deliver[dst].put(data)

@@ -168,6 +168,8 @@ class Uncertainty(_Strict):
     xi_x: float = Field(0.0, ge=0)
     e_x: float = Field(0.0, ge=0)
     e_w: float = Field(0.0, ge=0)
+    # Online tightening radius of every constrained state at every step (decisions D15).
+    constraint_margin: float = Field(0.0, ge=0)
 
 
 class FleetScenario(_Strict):

@@ -1,0 +1,132 @@
+"""Figures of a fleet run and an HTML page tying them together (thesis Figs 5.6-5.16).
+
+Everything is read back from the run directory (events.jsonl, summary.json),
+so `dnmpc report RUN_DIR` regenerates it after the fact, or after a crash.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no display on servers and in CI
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from supervisor.recorder import read_events  # noqa: E402
+
+MARK_EVERY = 10  # heading markers every 10 recorded samples, as in Fig. 5.6
+
+
+def _states(events):
+    t, xs = [], defaultdict(list)
+    for e in events:
+        if e["ev"] == "state":
+            t.append(e["t"])
+            for k, v in e["x"].items():
+                xs[int(k)].append(v)
+    return np.array(t), {k: np.array(v) for k, v in sorted(xs.items())}
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(run_dir: Path) -> list[Path]:
+    run_dir = Path(run_dir)
+    events = read_events(run_dir / "events.jsonl")
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    t, xs = _states(events)
+    if not len(t):
+        raise ValueError(f"{run_dir}: the event log holds no recorded state")
+    ids = list(xs)
+    files = []
+
+    fig, ax = plt.subplots(figsize=(8, 6))
+    for i in ids:
+        x = xs[i]
+        (line,) = ax.plot(x[:, 0], x[:, 1], lw=1.2, label=f"agent {i}")
+        ax.plot(*x[0, :2], "o", color=line.get_color())
+        k = slice(0, None, MARK_EVERY)
+        ax.quiver(x[k, 0], x[k, 1], np.cos(x[k, 2]), np.sin(x[k, 2]), color=line.get_color(), width=0.003,
+                  scale=40, alpha=0.7)
+    ax.set_aspect("equal")
+    ax.set_title("Fleet trajectory (circles: initial positions; arrows: heading)")
+    ax.legend()
+    files.append(_save(fig, run_dir / "trajectory.png"))
+
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i in ids:
+        x = xs[i]
+        axs[0].plot(t, np.rad2deg(x[:, 2]), label=f"agent {i}")
+        axs[1].plot(t, np.rad2deg(x[:, 5]))
+        axs[2].plot(t, np.hypot(x[:, 3], x[:, 4]))
+    axs[0].set_ylabel("heading (deg)")
+    axs[1].set_ylabel("turn rate (deg/s)")
+    axs[2].set_ylabel("speed")
+    axs[2].set_xlabel("t (s)")
+    axs[0].legend(fontsize=7)
+    files.append(_save(fig, run_dir / "states.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for a in range(len(ids)):
+        for b in range(a + 1, len(ids)):
+            ax.plot(t, np.linalg.norm(xs[ids[a]][:, :2] - xs[ids[b]][:, :2], axis=1), label=f"{ids[a]}-{ids[b]}")
+    if "r_min" in summary:
+        ax.axhline(summary["r_min"], color="r", ls="--", label="$R_{min}$")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("distance")
+    ax.set_title("Inter-agent distances")
+    ax.legend(fontsize=7, ncol=3)
+    files.append(_save(fig, run_dir / "distances.png"))
+
+    links = defaultdict(list)
+    for e in events:
+        if e["ev"] == "packet":
+            links[(e["src"], e["dst"])].append((e["t"], e["delay"], e["fate"] == "delivered"))
+    if links:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        for (src, dst), v in sorted(links.items()):
+            v = np.array(v)
+            ax.plot(v[:, 0], v[:, 1], ".", ms=2, label=f"{src}->{dst}")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("delay (s)")
+        ax.set_title("Per-link delays (above the threshold: lost)")
+        ax.legend(fontsize=6, ncol=4)
+        files.append(_save(fig, run_dir / "delays.png"))
+
+    controls, costs = defaultdict(list), defaultdict(list)
+    for e in events:
+        if e["ev"] == "control":
+            controls[e["id"]].append([e["t"], *e["u"]])
+            if e["cost"] is not None:
+                costs[e["id"]].append((e["t"], e["cost"]))
+    if controls:
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for i, v in sorted(controls.items()):
+            v = np.array(v)
+            ax1.step(v[:, 0], v[:, 1:].sum(axis=1), where="post", lw=0.8, label=f"agent {i}")
+        for _, v in sorted(costs.items()):
+            v = np.array(v)
+            ax2.semilogy(v[:, 0], v[:, 1] / max(v[:, 1].max(), 1e-12), lw=0.8)
+        ax1.set_ylabel("total thrust")
+        ax1.legend(fontsize=7)
+        ax2.set_ylabel("normalised cost V/max V")
+        ax2.set_xlabel("t (s)")
+        files.append(_save(fig, run_dir / "controls_costs.png"))
+
+    rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
+                   for k, v in summary.items() if k != "processes")
+    imgs = "".join(f'<figure><img src="{p.name}" width="720"><figcaption>{p.stem}</figcaption></figure>'
+                   for p in files)
+    page = (f"<!doctype html><meta charset='utf-8'><title>dnmpc run {html.escape(str(summary.get('scenario')))}"
+            f"</title><h1>Run {html.escape(str(summary.get('scenario')))}</h1><table>{rows}</table>{imgs}")
+    (run_dir / "index.html").write_text(page)
+    return [*files, run_dir / "index.html"]
