@@ -52,6 +52,7 @@ class AgentConfig:
     codec: str
     delta_bar: float  # packets older than this are ignored [5.23]
     constraint_margin: float = 0.0  # rho_x of the online OCP at every step (decisions D15)
+    constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
     silence_s: float = 30.0
 
 
@@ -70,7 +71,7 @@ class Agent:
     def __init__(self, cfg: AgentConfig):
         self.cfg = cfg
         pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S,
-                        collision=cfg.collision, constrained_states=(5,) if cfg.model.name == "auv" else ())
+                        collision=cfg.collision, constrained_states=cfg.constrained_states)
         self.controller = Controller(OcpSolver(pb))
         self.codec = codec_from_spec(cfg.codec)
         self.plans: dict[int, _Known] = {}

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.models import build_model
+from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
 from agents.process import AgentConfig
 from agents.reference import WaypointPath
@@ -44,14 +45,14 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         scale = d.leader_S_scale if agent_id == leader else 1.0
         S.append(scale * d.S_factor * Q)
         align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
-    mu1 = model.params.get("mu1", 0.0)
-    u_cruise = np.clip(np.full(model.m, mu1 * sc.reference.speed / 2), model.u_lower, model.u_upper)
+    u_cruise = cruise_input(model, sc.reference.speed)
     return AgentConfig(
         id=agent_id, run=run, endpoint=endpoint, model=model, Np=a.Np or d.Np, Nc=a.Nc or d.Nc, Q=Q,
         R=np.diag(d.R), S=tuple(S), neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
         reference=WaypointPath(sc.reference.waypoints, sc.reference.speed), u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
+        constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()),
     )
 
 
@@ -74,9 +75,18 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     for dst, srcs in sc.receives_from().items():
         for src in srcs:
             receivers[src].append(dst)
-    dl = sc.network.delay
-    link = LinkModel(dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar)
-    links = {(src, dst): link for src, dsts in receivers.items() for dst in dsts}
+    net = sc.network
+    overrides = {(ln.src, ln.dst): ln for ln in net.links}
+    links = {}
+    for src, dsts in receivers.items():
+        for dst in dsts:
+            o = overrides.pop((src, dst), None)
+            dl = o.delay if o is not None and o.delay is not None else net.delay
+            loss = o.loss if o is not None and o.loss is not None else net.loss
+            links[(src, dst)] = LinkModel(dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar, loss=loss)
+    if overrides:
+        src, dst = next(iter(overrides))
+        raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=_leader(sc), r_min=sc.r_min, seed=seed,

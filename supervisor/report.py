@@ -66,8 +66,9 @@ def write_report(run_dir: Path) -> list[Path]:
     for i in ids:
         x = xs[i]
         axs[0].plot(t, np.rad2deg(x[:, 2]), label=f"agent {i}")
-        axs[1].plot(t, np.rad2deg(x[:, 5]))
-        axs[2].plot(t, np.hypot(x[:, 3], x[:, 4]))
+        if x.shape[1] >= 6:  # rates are states of the AUV only (a unicycle's are its inputs)
+            axs[1].plot(t, np.rad2deg(x[:, 5]))
+            axs[2].plot(t, np.hypot(x[:, 3], x[:, 4]))
     axs[0].set_ylabel("heading (deg)")
     axs[1].set_ylabel("turn rate (deg/s)")
     axs[2].set_ylabel("speed")

@@ -126,6 +126,7 @@ class FleetDefaults(_Strict):
     R: list[float]
     S_factor: float = Field(0.25, ge=0)
     leader_S_scale: float = Field(1.0, ge=0)
+    small_gain_k: float = Field(5000.0, ge=0)  # k_i of [5.91]; the thesis plots k' = 5000 (Fig. 5.16)
     filter_constant: float = Field(0.95, gt=0, lt=1)
 
 
@@ -157,10 +158,21 @@ class Delay(_Strict):
     high: float = Field(0.0, ge=0)
 
 
+class LinkSpec(_Strict):
+    """Settings of one directed link, overriding the network's defaults."""
+
+    src: int = Field(alias="from")
+    dst: int = Field(alias="to")
+    delay: Delay | None = None
+    loss: float | None = Field(None, ge=0, le=1)
+
+
 class Network(_Strict):
     v_max: float = Field(gt=0)  # Delta_bar = r_min / v_max [5.23] unless threshold is given
     threshold: float | None = Field(None, gt=0)
     delay: Delay = Field(default_factory=Delay)
+    loss: float = Field(0.0, ge=0, le=1)  # independent random loss per packet
+    links: list[LinkSpec] = Field(default_factory=list)
 
 
 class Uncertainty(_Strict):

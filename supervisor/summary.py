@@ -24,6 +24,54 @@ def formation_errors(events: list[dict], slots: dict[int, np.ndarray], leader: i
     return np.array(rows)
 
 
+def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
+    """V^i_t - max_j gamma_ij(V^j_t) [5.62] at every instant where i and its neighbours have costs.
+
+    gamma_ij [5.91] with L_gw of the constant-velocity information model, and
+    L_qw = lambda_max(S^ij) L_gw^2 |w|max [5.90] with |w|max the largest
+    distance between neighbours' positions seen in the run (decisions D16).
+    """
+    from agents.design.fleet import information_lipschitz
+    from agents.design.small_gain import GainConstants, gain
+
+    costs: dict[int, dict[float, float]] = {}
+    for e in events:
+        if e["ev"] == "control" and e["cost"] is not None:
+            costs.setdefault(e["id"], {})[round(e["t"], 6)] = e["cost"]
+    states = [{int(k): np.asarray(v) for k, v in e["x"].items()} for e in events if e["ev"] == "state"]
+    w_max = max((np.linalg.norm(s[a][:2] - s[b][:2]) for s in states for a in s for b in s), default=0.0)
+    d = scenario.defaults
+    Q = np.diag(d.Q)
+    out = {}
+    for i, js in scenario.receives_from().items():
+        if not js or i not in costs:
+            continue
+        spec = next(a for a in scenario.agents if a.id == i)
+        T, Np = spec.T or d.T, spec.Np or d.Np
+        L_gw = information_lipschitz(T)
+        lam_S = float(np.linalg.eigvalsh(d.S_factor * Q).max())
+        c = GainConstants(k=d.small_gain_k, L_gw=L_gw, L_qw=lam_S * L_gw**2 * w_max, Np=Np)
+        times = sorted(t for t in costs[i] if all(t in costs.get(j, {}) for j in js))
+        lam_min = float(np.linalg.eigvalsh(Q).min())
+        out[i] = np.array([costs[i][t] - max(float(gain(c, costs[j][t], lam_min)) for j in js) for t in times])
+    return out
+
+
+def _small_gain(events, scenario) -> dict:
+    margins = small_gain_margins(events, scenario)
+    leader = next(a.id for a in scenario.agents if a.role == "leader")
+    if not margins:
+        return {"min_margin": None, "holds": None, "leader_min_margin": None}
+    all_m = np.concatenate([m for m in margins.values() if len(m)]) if any(len(m) for m in margins.values()) else []
+    lead = margins.get(leader, np.array([]))
+    return {"min_margin": float(np.min(all_m)) if len(all_m) else None,
+            "holds": bool(len(all_m) and np.min(all_m) > 0),  # strictly, at every instant [5.62]
+            "fraction_holding": float(np.mean(np.asarray(all_m) > 0)) if len(all_m) else None,
+            "leader_min_margin": float(lead.min()) if len(lead) else None,
+            "leader_fraction_holding": float(np.mean(lead > 0)) if len(lead) else None,
+            "k": scenario.defaults.small_gain_k}
+
+
 def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
     events = read_events(out / "events.jsonl")
     slots = {a.id: np.asarray(a.slot, dtype=float) for a in scenario.agents}
@@ -44,7 +92,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
                             "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
         "compression": {"codec": codec.spec, "ratio": ratio, "max_error": core["codec_max_error"]},
-        "small_gain": {"min_margin": None, "holds": None},  # needs the gains of every edge: not yet
+        "small_gain": _small_gain(events, scenario),
         "processes": processes,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

@@ -91,3 +91,50 @@ def test_killing_an_agent_stops_the_run(tmp_path):
     _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 1
     assert "dnmpc up: agent 2 exited with code -9; stopping the run" in err
+
+
+def test_asymmetric_per_link_delays_and_random_loss(tmp_path):
+    """1 -> 2 slow, 2 -> 1 fast, 3 -> 1 lossy: each link gets what the scenario says."""
+    text = Path("scenarios/triangle.toml").read_text().replace(
+        "[uncertainty]",
+        """[[network.links]]
+from = 1
+to = 2
+delay = { dist = "constant", low = 0.5 }
+
+[[network.links]]
+from = 2
+to = 1
+delay = { dist = "constant", low = 0.1 }
+
+[[network.links]]
+from = 3
+to = 1
+loss = 0.5
+
+[uncertainty]""")
+    scenario = tmp_path / "asym.toml"
+    scenario.write_text(text)
+    r = up(str(scenario), tmp_path / "run", 4.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ev = [e for e in read_events(tmp_path / "run" / "events.jsonl") if e["ev"] == "packet"]
+    d12 = {e["delay"] for e in ev if (e["src"], e["dst"]) == (1, 2)}
+    d21 = {e["delay"] for e in ev if (e["src"], e["dst"]) == (2, 1)}
+    assert d12 == {0.5} and d21 == {0.1}
+    fates31 = [e["fate"] for e in ev if (e["src"], e["dst"]) == (3, 1)]
+    lost = fates31.count("lost_random") / len(fates31)
+    assert 0.3 < lost < 0.7  # seeded run; a fresh seed leaves this band with probability < 2 % (40 packets)
+    assert all(e["fate"] == "delivered" for e in ev if (e["src"], e["dst"]) != (3, 1))
+
+
+def test_heterogeneous_agents_sample_on_their_own_periods(tmp_path):
+    r = up("scenarios/hetero.toml", tmp_path, 2.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ev = read_events(tmp_path / "events.jsonl")
+    solves = {i: sum(1 for e in ev if e["ev"] == "control" and e["id"] == i) for i in (1, 2, 3)}
+    assert solves == {1: 20, 2: 10, 3: 40}  # 2 s at T = 0.1, 0.2 and 0.05
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["solver_failures"] == 0 and s["collisions"] == 0
+    # The unicycle's plans (T = 0.05, 41 samples) and the slow AUV's (T = 0.2, 11) reach the others.
+    sizes = {e["src"]: e["np"] for e in ev if e["ev"] == "packet"}
+    assert sizes == {1: 21, 2: 11, 3: 41}
