@@ -23,6 +23,9 @@ test: $(STAMP)
 bench: $(STAMP)
 	.venv/bin/dnmpc bench codecs --json > benchmarks/results/codecs.json
 	.venv/bin/dnmpc bench bus --json > benchmarks/results/bus.json
+	.venv/bin/dnmpc bench solver --json > benchmarks/results/solver.json
+	.venv/bin/dnmpc bench agent --json > benchmarks/results/agent.json
+	.venv/bin/dnmpc design scenarios/oscillator.toml --json > benchmarks/results/design_oscillator.json
 
 clean:
 	rm -rf .venv build *.egg-info

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import resource
 from collections import Counter
 from dataclasses import dataclass
 
@@ -153,6 +154,17 @@ class Agent:
                        codec_error=codec_error), encode_packet(pkt)
 
 
+def process_age_s() -> float:
+    """Seconds since this OS process started (Linux /proc), not since Python's imports."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    start = int(open("/proc/self/stat").read().rsplit(")", 1)[1].split()[19]) / ticks
+    return float(open("/proc/uptime").read().split()[0]) - start
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def main(cfg: AgentConfig) -> int:
     keys = RunKeys(cfg.run)
     agent = Agent(cfg)
@@ -186,8 +198,11 @@ def main(cfg: AgentConfig) -> int:
                     break
                 agent.receive(d[1], m.t_ref)
             control, packet = agent.step(m.t_ref, np.asarray(m.x))
+            if agent.seq == 1:  # `dnmpc bench agent` reads this line
+                log.info("agent %d first solve %.2f s after process start, peak RSS %.0f MB",
+                         cfg.id, process_age_s(), peak_rss_mb())
             plan_pub.put(packet)
             control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
         token.undeclare()
-    log.info("agent %d done: %s", cfg.id, dict(agent.counts))
+    log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())
     return code

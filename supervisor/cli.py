@@ -75,6 +75,18 @@ def bench_solver(
     emit(result, as_json, "\n".join(lines))
 
 
+@bench_app.command("agent")
+def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """Agent process start-to-first-solve time and peak memory, per codec."""
+    from benchmarks import agent
+
+    result = agent.run()
+    emit(result, as_json, "\n".join(
+        f"{r['codec']:7} first solve max {r['first_solve_s']['max']:.2f} s (mean {r['first_solve_s']['mean']:.2f}), "
+        f"peak RSS max {r['peak_rss_mb']['max']:.0f} MB (mean {r['peak_rss_mb']['mean']:.0f})"
+        for r in result["runs"]))
+
+
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),

@@ -1,0 +1,48 @@
+"""`dnmpc bench agent`: how lean an agent process is.
+
+Runs the triangle for a few simulated seconds with `dnmpc up` (three agent
+processes) once per codec and reads each agent's log: the time from its OS
+process start to its first solve (imports, Zenoh session, solver build,
+ready handshake) and its peak resident memory. The nn codec imports torch
+in the agent, the cheb codec does not: the baseline in the same run.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+CODECS = ("nn:8", "cheb:8")
+DURATION_S = 3.0
+_FIRST = re.compile(r"agent (\d+) first solve ([\d.]+) s after process start, peak RSS (\d+) MB")
+_DONE = re.compile(r"agent (\d+) done: .*, peak RSS (\d+) MB")
+
+
+def run_codec(codec: str) -> dict:
+    text = Path("scenarios/triangle.toml").read_text().replace('codec = "nn:8"', f'codec = "{codec}"')
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = Path(tmp) / "bench.toml"
+        scenario.write_text(text)
+        r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(scenario), "--duration",
+                            str(DURATION_S), "--out", str(Path(tmp) / "run")], capture_output=True, text=True,
+                           timeout=600)
+    if r.returncode != 0:
+        raise RuntimeError(f"bench agent: the run with {codec} failed: {r.stderr[-500:]}")
+    first = [float(m.group(2)) for m in _FIRST.finditer(r.stderr)]
+    peak = [float(m.group(2)) for m in _DONE.finditer(r.stderr)]
+    return {"codec": codec, "agents": len(first), "first_solve_s": {"max": max(first), "mean": float(np.mean(first))},
+            "peak_rss_mb": {"max": max(peak), "mean": float(np.mean(peak))}}
+
+
+def run() -> dict:
+    rows = []
+    for codec in CODECS:
+        print(f"bench agent: triangle with {codec}", file=sys.stderr)
+        rows.append(run_codec(codec))
+    return {"scenario": "triangle", "duration_s": DURATION_S, "runs": rows,
+            "targets": {"first_solve_s": 3.0, "peak_rss_mb": 150.0}}
