@@ -1,9 +1,12 @@
 """One agent as an OS process (Algorithm 7, online part), lockstep with the supervisor.
 
-Every measurement (one per own sampling instant): take the deliveries it
-announces, decode them, keep each neighbour's latest plan and the leader's
-(directly or relayed, hop count kept), solve the OCP, publish the compressed
-plan (relaying the leader's), then the control. A bad packet is counted and
+Every measurement (one per own sampling instant, on the agent's own clock):
+estimate the clock offset from the beacon it carries, take the deliveries
+it announces, decode them, convert their stamps (sender local time) to
+reference time with the offset each packet carries, keep each neighbour's
+latest plan and the leader's (directly or relayed, hop count kept), solve
+the OCP, publish the compressed plan stamped with local time (relaying the
+leader's), then the control. A bad packet is counted and
 dropped, never fatal. Without a measurement for ``silence_s`` the agent
 stops and says so (the supervisor is gone).
 """
@@ -59,13 +62,14 @@ class AgentConfig:
 
 @dataclass
 class _Known:
-    traj: Trajectory
-    stamp: float
+    traj: Trajectory  # on reference time
+    stamp: float  # reference time of its first sample
     hops: int
 
 
-def _trajectory(plan: Plan) -> Trajectory:
-    return codec_by_id(plan.codec_id, plan.codec_param).decode(plan.payload, plan.sample_times(), plan.n)
+def _trajectory(plan: Plan, offset: float) -> Trajectory:
+    """A plan on reference time: its sender's local stamps less the sender's clock offset."""
+    return codec_by_id(plan.codec_id, plan.codec_param).decode(plan.payload, plan.sample_times() - offset, plan.n)
 
 
 class Agent:
@@ -77,7 +81,8 @@ class Agent:
         self.codec = codec_from_spec(cfg.codec)
         self.plans: dict[int, _Known] = {}
         self.leader_plan: _Known | None = None
-        self.leader_packet_plan: tuple[Plan, int] | None = None  # what we relay: the plan and its hops
+        self.leader_packet_plan: tuple[Plan, int, float] | None = None  # what we relay: plan, hops, offset
+        self.offset = 0.0  # estimate of (local - reference) from the beacons
         self.counts: Counter[str] = Counter()
         self.seq = 0
 
@@ -89,24 +94,26 @@ class Agent:
             self.counts["rejected"] += 1
             log.warning("agent %d: packet rejected: %s", self.cfg.id, exc)
             return
-        if now - pkt.plan.stamp > self.cfg.delta_bar:
+        sent = pkt.plan.stamp - pkt.offset  # reference time
+        if now - sent > self.cfg.delta_bar:  # the packet's delay, estimated from both clocks [5.23]
             self.counts["stale"] += 1
             return
         self.counts["received"] += 1
-        known = _Known(_trajectory(pkt.plan), pkt.plan.stamp, 1)
+        known = _Known(_trajectory(pkt.plan, pkt.offset), sent, 1)
         if pkt.agent_id in self.cfg.neighbours:
             old = self.plans.get(pkt.agent_id)
             if old is None or old.stamp < known.stamp:
                 self.plans[pkt.agent_id] = known
         candidates = []
         if pkt.agent_id == self.cfg.leader:
-            candidates.append((pkt.plan, 1))
+            candidates.append((pkt.plan, 1, pkt.offset))
         if pkt.relay is not None and pkt.relay.origin == self.cfg.leader:
-            candidates.append((pkt.relay.plan, pkt.relay.hops + 1))
-        for plan, hops in candidates:
-            if self.leader_plan is None or plan.stamp > self.leader_plan.stamp:
-                self.leader_plan = _Known(_trajectory(plan), plan.stamp, hops)
-                self.leader_packet_plan = (plan, hops)
+            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset))
+        for plan, hops, offset in candidates:
+            stamp = plan.stamp - offset
+            if self.leader_plan is None or stamp > self.leader_plan.stamp:
+                self.leader_plan = _Known(_trajectory(plan, offset), stamp, hops)
+                self.leader_packet_plan = (plan, hops, offset)
 
     def goal(self, t: float, z0: np.ndarray) -> np.ndarray:
         cfg = self.cfg
@@ -122,6 +129,7 @@ class Agent:
         return unwrap_heading(g, z0[2])
 
     def step(self, t: float, x: np.ndarray) -> tuple[Control, bytes]:
+        """One sampling instant at (estimated) reference time t."""
         cfg = self.cfg
         mdl = cfg.model
         z0 = np.asarray(mdl.output(x, cfg.u_cruise)).ravel()
@@ -141,17 +149,17 @@ class Agent:
         payload = self.codec.encode(times, plan_z)
         back = self.codec.decode(payload, times, mdl.nz)(times)
         codec_error = float(np.max(np.abs(back[:, :2] - plan_z[:, :2])))
-        plan = Plan(stamp=float(t), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=self.codec.codec_id,
-                    codec_param=self.codec.param, payload=payload)
+        plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=self.codec.codec_id,
+                    codec_param=self.codec.param, payload=payload)  # stamped with local time
         relay = None
         if cfg.id != cfg.leader and self.leader_packet_plan is not None:
-            p, hops = self.leader_packet_plan
-            relay = Relay(origin=cfg.leader, hops=hops, plan=p)
-        pkt = Packet(agent_id=cfg.id, seq=self.seq, plan=plan, relay=relay)
+            p, hops, offset = self.leader_packet_plan
+            relay = Relay(origin=cfg.leader, hops=hops, plan=p, origin_offset=offset)
+        pkt = Packet(agent_id=cfg.id, seq=self.seq, plan=plan, relay=relay, offset=self.offset)
         self.seq += 1
         cost = step.solution.cost if step.source is Source.optimal else float("nan")
         return Control(step=0, u=tuple(step.u), source=str(step.source), solve_ms=step.solve_ms, cost=cost,
-                       codec_error=codec_error), encode_packet(pkt)
+                       codec_error=codec_error, offset_estimate=self.offset), encode_packet(pkt)
 
 
 def process_age_s() -> float:
@@ -191,13 +199,17 @@ def main(cfg: AgentConfig) -> int:
                 continue
             if m.stop:
                 break
+            # The beacon in the measurement and our clock's reading at its arrival give the
+            # offset; lockstep delivers it without delay, so the estimate is exact there.
+            agent.offset = m.local_time - m.t_ref
+            now = m.local_time - agent.offset  # our clock, on the reference time scale
             for _ in range(m.n_deliveries):  # lockstep: what is due is announced
                 d = deliveries.get(timeout=cfg.silence_s)
                 if d is None:
                     agent.counts["missing_deliveries"] += 1
                     break
-                agent.receive(d[1], m.t_ref)
-            control, packet = agent.step(m.t_ref, np.asarray(m.x))
+                agent.receive(d[1], now)
+            control, packet = agent.step(now, np.asarray(m.x))
             if agent.seq == 1:  # `dnmpc bench agent` reads this line
                 log.info("agent %d first solve %.2f s after process start, peak RSS %.0f MB",
                          cfg.id, process_age_s(), peak_rss_mb())

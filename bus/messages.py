@@ -1,12 +1,16 @@
 """Control-plane messages between the supervisor and agents (msgpack, versioned, checked).
 
     Measurement  supervisor -> agent i, at each of i's sampling instants:
-                 [version, "m", step, t_ref, x, n_deliveries, stop]
+                 [version, "m", step, t_ref, x, n_deliveries, stop, local_time]
+                 t_ref is the reference clock's beacon; local_time what i's own clock
+                 reads at that instant
                  n_deliveries: how many plan deliveries were published to i since the
                  previous measurement, so the agent knows what is due before it solves
                  (lockstep: deliveries are released by simulated time).
-    Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error]
-                 codec_error: the largest position error of the plan just sent, as decoded
+    Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error,
+                 offset_estimate]
+                 codec_error: the largest position error of the plan just sent, as decoded;
+                 offset_estimate: i's estimate of its clock offset (local - reference)
 
 Decoding raises only MessageError, naming the field at fault.
 """
@@ -32,6 +36,7 @@ class Measurement:
     x: tuple[float, ...]
     n_deliveries: int
     stop: bool = False
+    local_time: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,7 @@ class Control:
     solve_ms: float
     cost: float
     codec_error: float = 0.0
+    offset_estimate: float = 0.0
 
 
 def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
@@ -56,12 +62,13 @@ def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
 
 
 def encode_measurement(m: Measurement) -> bytes:
-    return msgpack.packb([VERSION, "m", m.step, float(m.t_ref), [float(v) for v in m.x], m.n_deliveries, m.stop])
+    return msgpack.packb([VERSION, "m", m.step, float(m.t_ref), [float(v) for v in m.x], m.n_deliveries, m.stop,
+                          float(m.local_time)])
 
 
 def encode_control(c: Control) -> bytes:
     return msgpack.packb([VERSION, "c", c.step, [float(v) for v in c.u], c.source, float(c.solve_ms),
-                          float(c.cost), float(c.codec_error)])
+                          float(c.cost), float(c.codec_error), float(c.offset_estimate)])
 
 
 def _body(data: bytes, kind: str, size: int) -> list:
@@ -81,16 +88,19 @@ def _body(data: bytes, kind: str, size: int) -> list:
 
 
 def decode_measurement(data: bytes) -> Measurement:
-    _, _, step, t_ref, x, n, stop = _body(data, "m", 7)
+    _, _, step, t_ref, x, n, stop, local_time = _body(data, "m", 8)
     if not isinstance(t_ref, float) or not math.isfinite(t_ref):
         raise MessageError(f"t_ref: expected a finite number, got {t_ref!r}")
     if not isinstance(n, int) or n < 0:
         raise MessageError(f"n_deliveries: expected a non-negative integer, got {n!r}")
-    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop))
+    if not isinstance(local_time, float) or not math.isfinite(local_time):
+        raise MessageError(f"local_time: expected a finite number, got {local_time!r}")
+    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop),
+                       local_time=local_time)
 
 
 def decode_control(data: bytes) -> Control:
-    _, _, step, u, source, solve_ms, cost, codec_error = _body(data, "c", 8)
+    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate = _body(data, "c", 9)
     if not isinstance(source, str) or len(source) > 32:
         raise MessageError(f"source: expected a short string, got {source!r}")
     if not isinstance(solve_ms, float) or not math.isfinite(solve_ms):
@@ -99,4 +109,7 @@ def decode_control(data: bytes) -> Control:
         raise MessageError("cost: expected a number")
     if not isinstance(codec_error, float) or not math.isfinite(codec_error):
         raise MessageError("codec_error: expected a finite number")
-    return Control(step=step, u=_floats("u", u), source=source, solve_ms=solve_ms, cost=cost, codec_error=codec_error)
+    if not isinstance(offset_estimate, float) or not math.isfinite(offset_estimate):
+        raise MessageError("offset_estimate: expected a finite number")
+    return Control(step=step, u=_floats("u", u), source=source, solve_ms=solve_ms, cost=cost, codec_error=codec_error,
+                   offset_estimate=offset_estimate)

@@ -1,4 +1,4 @@
-"""Packet schema v1: the wire contract between agents (Table 5.1 of METHOD.md).
+"""Packet schema v2: the wire contract between agents (Table 5.1 of METHOD.md).
 
 Frame layout (all integers big-endian)::
 
@@ -10,10 +10,16 @@ sender with a fleet key, so a process without the key cannot inject plans.
 
 The body is a msgpack array (positions, not names, keep packets small)::
 
-    [agent_id, seq, plan, relay, goals]
-    plan  = [stamp, T, np, n, codec_id, codec_param, payload]
-    relay = nil | [origin, hops, plan]        # leader plan relayed over hops
-    goals = nil | [waypoints, formation]      # lists of float rows
+    v2: [agent_id, seq, plan, relay, goals, offset]
+    plan   = [stamp, T, np, n, codec_id, codec_param, payload]
+    relay  = nil | [origin, hops, plan, origin_offset]   # leader plan relayed over hops
+    goals  = nil | [waypoints, formation]                # lists of float rows
+    offset = the sender's estimate of its clock offset (local - reference), s
+
+Stamps are the sender's local clock; a receiver converts them with the
+offset the packet carries (the origin's, for a relayed plan). v1 bodies
+([agent_id, seq, plan, relay, goals], relay without origin_offset) still
+decode, with offsets 0.
 
 ``decode_packet`` raises only :class:`PacketError` for bad input, whatever the
 input is; it checks version, integrity, signature, structure, sizes,
@@ -35,8 +41,8 @@ import numpy as np
 from bus.codecs import CodecError, codec_by_id
 
 MAGIC = b"DN"
-SCHEMA_VERSION = 1
-SUPPORTED_VERSIONS = frozenset({1})
+SCHEMA_VERSION = 2
+SUPPORTED_VERSIONS = frozenset({1, 2})
 FLAG_SIGNED = 0x01
 _HEADER = struct.Struct(">2sBB")
 _CRC = struct.Struct(">I")
@@ -81,6 +87,7 @@ class Relay:
     origin: int
     hops: int
     plan: Plan
+    origin_offset: float = 0.0  # the origin's clock offset estimate (local - reference), s
 
 
 @dataclass(frozen=True)
@@ -100,6 +107,7 @@ class Packet:
     plan: Plan
     relay: Relay | None = None
     goals: Goals | None = None
+    offset: float = 0.0  # the sender's clock offset estimate (local - reference), s
 
 
 def _plan_body(p: Plan) -> list:
@@ -110,14 +118,14 @@ def encode_packet(pkt: Packet, *, key: bytes | None = None) -> bytes:
     """Serialise ``pkt``; sign it with HMAC-SHA256 when ``key`` is given."""
     relay = None
     if pkt.relay is not None:
-        relay = [pkt.relay.origin, pkt.relay.hops, _plan_body(pkt.relay.plan)]
+        relay = [pkt.relay.origin, pkt.relay.hops, _plan_body(pkt.relay.plan), float(pkt.relay.origin_offset)]
     goals = None
     if pkt.goals is not None:
         goals = [
             [[float(v) for v in row] for row in pkt.goals.waypoints],
             [[float(v) for v in row] for row in pkt.goals.formation],
         ]
-    body = msgpack.packb([pkt.agent_id, pkt.seq, _plan_body(pkt.plan), relay, goals])
+    body = msgpack.packb([pkt.agent_id, pkt.seq, _plan_body(pkt.plan), relay, goals, float(pkt.offset)])
     flags = FLAG_SIGNED if key else 0
     frame = _HEADER.pack(MAGIC, SCHEMA_VERSION, flags) + body
     if key:
@@ -165,17 +173,18 @@ def _decode(data: bytes, key: bytes | None) -> Packet:
     elif key:
         raise PacketError("hmac: unsigned packet where a fleet key is required")
     body = msgpack.unpackb(frame[_HEADER.size :], raw=False, strict_map_key=True)
-    if not isinstance(body, list) or len(body) != 5:
-        raise PacketError("body: expected an array of 5 fields")
-    agent_id, seq, plan, relay, goals = body
-    pkt = Packet(
+    fields = 5 if version == 1 else 6
+    if not isinstance(body, list) or len(body) != fields:
+        raise PacketError(f"body: expected an array of {fields} fields (version {version})")
+    agent_id, seq, plan, relay, goals = body[:5]
+    return Packet(
         agent_id=_int("agent_id", agent_id, 0, MAX_AGENT_ID),
         seq=_int("seq", seq, 0, 2**63 - 1),
         plan=_plan("plan", plan),
-        relay=None if relay is None else _relay(relay),
+        relay=None if relay is None else _relay(relay, version),
         goals=None if goals is None else _goals(goals),
+        offset=0.0 if version == 1 else _float("offset", body[5]),
     )
-    return pkt
 
 
 def _int(field: str, v, lo: int, hi: int) -> int:
@@ -218,13 +227,15 @@ def _plan(field: str, v) -> Plan:
     return plan
 
 
-def _relay(v) -> Relay:
-    if not isinstance(v, list) or len(v) != 3:
-        raise PacketError("relay: expected an array of 3 fields")
+def _relay(v, version: int) -> Relay:
+    fields = 3 if version == 1 else 4
+    if not isinstance(v, list) or len(v) != fields:
+        raise PacketError(f"relay: expected an array of {fields} fields")
     return Relay(
         origin=_int("relay.origin", v[0], 0, MAX_AGENT_ID),
         hops=_int("relay.hops", v[1], 1, MAX_HOPS),
         plan=_plan("relay.plan", v[2]),
+        origin_offset=0.0 if version == 1 else _float("relay.origin_offset", v[3]),
     )
 
 

@@ -48,6 +48,19 @@ class PlantSpec:
     u_lower: np.ndarray
     u_upper: np.ndarray
     constrained: tuple[int, ...]
+    clock_offset: float = 0.0  # local = (1 + drift) reference + offset
+    clock_drift: float = 0.0
+
+    def local_time(self, t: float) -> float:
+        return (1.0 + self.clock_drift) * t + self.clock_offset
+
+    def sample_step(self, k: int, h: float) -> int:
+        """The plant step nearest the reference time at which this agent's clock reads k T."""
+        return round((k * self.T - self.clock_offset) / (1.0 + self.clock_drift) / h)
+
+    def first_sample(self) -> int:
+        """The first k whose instant is not before the run's start."""
+        return math.ceil(self.clock_offset / self.T - 1e-9)
 
 
 @dataclass(frozen=True)
@@ -71,12 +84,12 @@ def main(cfg: SupervisorConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     rec = Recorder(cfg.out / "events.jsonl")
     ids = [p.id for p in cfg.plants]
-    period = {p.id: round(p.T / cfg.h) for p in cfg.plants}
+    next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
     x = {p.id: np.asarray(p.x0, dtype=float) for p in cfg.plants}
     u = {p.id: np.clip(np.zeros(p.u_lower.size), p.u_lower, p.u_upper) for p in cfg.plants}
     spec = {p.id: p for p in cfg.plants}
     stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0, "rejected": 0}
-    delays, solve_ms, codec_err, sources = [], [], [], []
+    delays, solve_ms, codec_err, sources, offset_err = [], [], [], [], []
     min_sep, collisions, violations = math.inf, 0, 0
     pending: list[tuple[float, int, int, bytes]] = []
     seq = 0
@@ -114,11 +127,14 @@ def main(cfg: SupervisorConfig) -> dict:
                 _, _, dst, data = heapq.heappop(pending)
                 deliver[dst].put(data)
                 announced[dst] += 1
-            due = [i for i in ids if n % period[i] == 0]
+            due = [i for i in ids if spec[i].sample_step(next_k[i], cfg.h) <= n]
+            for i in due:
+                next_k[i] += 1
             if due and n < n_steps:
                 for i in due:
                     measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(x[i]),
-                                                                  n_deliveries=announced[i])))
+                                                                  n_deliveries=announced[i],
+                                                                  local_time=spec[i].local_time(t))))
                     announced[i] = 0
                 waiting = {("plan", i) for i in due} | {("control", i) for i in due}
                 while waiting:
@@ -160,6 +176,7 @@ def main(cfg: SupervisorConfig) -> dict:
                         solve_ms.append(c.solve_ms)
                         codec_err.append(c.codec_error)
                         sources.append(c.source)
+                        offset_err.append(c.offset_estimate - (ps.local_time(t) - t))
                         rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
                                   cost=None if math.isnan(c.cost) else c.cost)
             if n % cfg.record_every == 0:
@@ -193,4 +210,5 @@ def main(cfg: SupervisorConfig) -> dict:
         "solve_ms": {"p50": pct(solve_ms, 50), "p95": pct(solve_ms, 95), "max": max(solve_ms) if solve_ms else None},
         "solver_failures": int(sum(s != "optimal" for s in sources)), "solves": len(sources),
         "codec_max_error": max(codec_err) if codec_err else None,
+        "clock_offset_error_max": float(np.max(np.abs(offset_err))) if offset_err else None,
     }

@@ -130,8 +130,16 @@ class FleetDefaults(_Strict):
     filter_constant: float = Field(0.95, gt=0, lt=1)
 
 
+class ClockSpec(_Strict):
+    """The agent's own clock: local = (1 + drift) reference + offset."""
+
+    offset: float = 0.0
+    drift: float = Field(0.0, gt=-0.1, lt=0.1)
+
+
 class FleetAgent(_Strict):
     id: int = Field(ge=0)
+    clock: ClockSpec = Field(default_factory=ClockSpec)
     role: str = Field("follower", pattern="^(leader|follower)$")
     slot: list[float] = Field(min_length=2, max_length=2)
     x0: list[float]

@@ -88,6 +88,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         **{k: core[k] for k in ("sim_time_s", "wall_time_s", "min_separation", "r_min", "collisions",
                                 "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures")},
         "solves": core["solves"],
+        "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
         "deadline_misses": 0,  # lockstep: simulated time waits for every solve
         "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
                             "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},

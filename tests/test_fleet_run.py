@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from supervisor.recorder import read_events
@@ -138,3 +139,21 @@ def test_heterogeneous_agents_sample_on_their_own_periods(tmp_path):
     # The unicycle's plans (T = 0.05, 41 samples) and the slow AUV's (T = 0.2, 11) reach the others.
     sizes = {e["src"]: e["np"] for e in ev if e["ev"] == "packet"}
     assert sizes == {1: 21, 2: 11, 3: 41}
+
+
+def test_agents_sample_on_their_own_clocks_and_estimate_offsets(tmp_path):
+    """triangle.toml: agent 2's clock leads by 0.73 s and runs 2e-4 fast, agent 3's lags by 1.21 s."""
+    r = up("scenarios/triangle.toml", tmp_path, 2.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    sc = load_any("scenarios/triangle.toml")
+    ev = read_events(tmp_path / "events.jsonl")
+    h = 0.01  # the supervisor's plant step: instants fall on its grid
+    for a in sc.agents:
+        got = [e["t"] for e in ev if e["ev"] == "control" and e["id"] == a.id][:5]
+        k0 = int(np.ceil(a.clock.offset / 0.1 - 1e-9))
+        want = [round(((k0 + k) * 0.1 - a.clock.offset) / (1 + a.clock.drift) / h) * h for k in range(5)]
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    # Lockstep hands each agent its beacon without delay: the estimate is exact to rounding.
+    assert s["clock_sync"]["offset_error_max"] <= 1e-9
+    assert s["packets"]["delivered"] > 0 and s["solver_failures"] == 0

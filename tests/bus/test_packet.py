@@ -38,9 +38,10 @@ def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
                 codec_param=codec.param, payload=codec.encode(t, x))
     return Packet(
         agent_id=2, seq=41, plan=plan,
-        relay=Relay(origin=1, hops=2, plan=plan) if relay else None,
+        relay=Relay(origin=1, hops=2, plan=plan, origin_offset=-0.25) if relay else None,
         goals=Goals(waypoints=((0.0, 0.0), (50.0, 0.0)), formation=((0.0, 0.0), (-10.0, 5.0)))
         if goals else None,
+        offset=0.125,
     )
 
 
@@ -75,8 +76,8 @@ def test_signature_is_enforced():
 
 def test_version_is_checked():
     frame = bytearray(encode_packet(make_packet())[:-4])
-    frame[2] = 2
-    with pytest.raises(PacketError, match="version: 2 not supported"):
+    frame[2] = 3
+    with pytest.raises(PacketError, match="version: 3 not supported"):
         decode_packet(bytes(frame) + struct.pack(">I", zlib.crc32(bytes(frame))))
 
 
@@ -84,7 +85,7 @@ def test_version_is_checked():
 def test_shipped_vectors_decode(path):
     """Each vector decodes to what its JSON describes, its plan to the listed states."""
     d = json.loads(path.with_suffix(".json").read_text())
-    pkt = decode_packet(path.read_bytes(), key=KEY if d["signed"] else None)
+    pkt = decode_packet(path.read_bytes(), key=KEY if d["signed"] else None)  # v1 vectors: offsets 0
     assert pkt.agent_id == d["agent_id"] and pkt.seq == d["seq"]
     assert pkt.plan.stamp == d["plan"]["stamp"] and pkt.plan.T == d["plan"]["T"]
     assert (pkt.plan.np, pkt.plan.n) == (d["plan"]["np"], d["plan"]["n"])
@@ -92,8 +93,11 @@ def test_shipped_vectors_decode(path):
     codec = codec_by_id(pkt.plan.codec_id, pkt.plan.codec_param)
     traj = codec.decode(pkt.plan.payload, pkt.plan.sample_times(), pkt.plan.n)
     np.testing.assert_allclose(traj(pkt.plan.sample_times()), d["states"], atol=1e-6)
+    assert pkt.offset == d.get("offset", 0.0)  # a v1 frame has no offset: 0
+    assert path.read_bytes()[2] == (2 if "offset" in d else 1)  # the version the vector was written in
     if d.get("relay"):
         assert (pkt.relay.origin, pkt.relay.hops) == (d["relay"]["origin"], d["relay"]["hops"])
+        assert pkt.relay.origin_offset == d["relay"].get("origin_offset", 0.0)
     if d.get("goals"):
         assert [list(r) for r in pkt.goals.waypoints] == d["goals"]["waypoints"]
     if d["signed"]:
@@ -124,9 +128,9 @@ def test_random_corruption_raises_packet_error(data):
         decode_packet(bytes(frame), key=KEY if frame[3:4] == bytes([FLAG_SIGNED]) else None)
 
 
-def reframe(body_obj) -> bytes:
+def reframe(body_obj, version: int = 2) -> bytes:
     """A frame with a valid header and CRC around an arbitrary msgpack body."""
-    frame = MAGIC + bytes([1, 0]) + msgpack.packb(body_obj)
+    frame = MAGIC + bytes([version, 0]) + msgpack.packb(body_obj)
     return frame + struct.pack(">I", zlib.crc32(frame))
 
 
@@ -150,7 +154,7 @@ def test_field_mutations_raise_packet_error(data):
     """Valid structure with one field replaced by a wrong value: sizes, ranges, finiteness."""
     body = msgpack.unpackb(GOOD[4:-4])
     path = data.draw(st.sampled_from(
-        [(0,), (1,), (2, 0), (2, 1), (2, 2), (2, 3), (2, 4), (2, 5), (2, 6), (3, 1), (3, 2, 6), (4, 0)]))
+        [(0,), (1,), (2, 0), (2, 1), (2, 2), (2, 3), (2, 4), (2, 5), (2, 6), (3, 1), (3, 2, 6), (3, 3), (4, 0), (5,)]))
     bad = data.draw(st.sampled_from([None, "x", -1, 2**40, float("nan"), float("inf"), 0, b"\x00" * 3, []]))
     target = body
     for p in path[:-1]:

@@ -1,7 +1,7 @@
 """Write the packet test vectors: each <name>.json describes a packet, <name>.bin is its frame.
 
-Run once per schema version with the encoder of that version; old vectors are
-never rewritten, so later decoders prove they still read them.
+Writes only the vectors whose .bin is missing, with the current encoder: old
+vectors are never rewritten, so later decoders prove they still read them.
     python tests/vectors/packets/make_vectors.py
 """
 
@@ -24,17 +24,21 @@ def packet_from(d: dict) -> Packet:
     relay = None
     if d.get("relay"):
         r = d["relay"]
-        relay = Relay(origin=r["origin"], hops=r["hops"], plan=plan_from(r["plan"]))
+        relay = Relay(origin=r["origin"], hops=r["hops"], plan=plan_from(r["plan"]),
+                      origin_offset=r.get("origin_offset", 0.0))
     goals = None
     if d.get("goals"):
         goals = Goals(waypoints=tuple(map(tuple, d["goals"]["waypoints"])),
                       formation=tuple(map(tuple, d["goals"]["formation"])))
-    return Packet(agent_id=d["agent_id"], seq=d["seq"], plan=plan_from(d["plan"]), relay=relay, goals=goals)
+    return Packet(agent_id=d["agent_id"], seq=d["seq"], plan=plan_from(d["plan"]), relay=relay, goals=goals,
+                  offset=d.get("offset", 0.0))
 
 
 def main() -> None:
     key = (HERE / "KEY").read_bytes()
     for spec in sorted(HERE.glob("*.json")):
+        if spec.with_suffix(".bin").exists():
+            continue
         d = json.loads(spec.read_text())
         frame = encode_packet(packet_from(d), key=key if d.get("signed") else None)
         spec.with_suffix(".bin").write_bytes(frame)
