@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -21,19 +20,13 @@ from benchmarks.trajectories import auv_plans
 from bus.codecs import codec_from_spec
 from bus.keys import RunKeys
 from bus.packet import Packet, Plan, decode_packet, encode_packet
-from bus.session import Inbox, connector, listener, open_session, publisher
+from bus.session import Inbox, connector, free_endpoint, listener, open_session, publisher
 
 ROUND_TRIPS = 2000
 WARMUP = 200
 READY_TIMEOUT_S = 20.0
 REPLY_TIMEOUT_S = 5.0
 CODEC = "nn:8"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def operating_point_payload() -> tuple[Plan, bytes]:
@@ -63,8 +56,7 @@ def echo(endpoint: str, run: str) -> int:
 
 
 def run(round_trips: int = ROUND_TRIPS) -> dict:
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
+    endpoint = free_endpoint()
     keys = RunKeys(f"bench-{os.getpid()}")
     plan, _ = operating_point_payload()
     with open_session(listener(endpoint)) as session:

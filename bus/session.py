@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import queue
+import socket
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -42,6 +43,13 @@ class SessionConfig:
         for key, value in self.extra.items():
             conf.insert_json5(key, json.dumps(value))
         return conf
+
+
+def free_endpoint() -> str:
+    """A loopback TCP endpoint on a port the OS just handed out (free at this instant)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def listener(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:

@@ -42,7 +42,7 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     ax2.set_xlabel("prediction step l")
     ax2.set_title(r"Tightened constraints $\tilde X_l$ [3.29]")
     ax2.legend(fontsize=7)
-    files.append(_save(fig, out / "tightening.png"))
+    files.append(save(fig, out / "tightening.png"))
 
     fig, ax = plt.subplots(figsize=(5.5, 5))
     for k, P in enumerate(term.warm.vertex_P):
@@ -55,7 +55,7 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     ax.legend(fontsize=7)
     ax.set_xlabel(inp.model.state_names[0])
     ax.set_ylabel(inp.model.state_names[1])
-    files.append(_save(fig, out / "terminal_set.png"))
+    files.append(save(fig, out / "terminal_set.png"))
 
     fig, ax = plt.subplots(figsize=(5.5, 5))
     _ellipse(ax, Qf, a, color="tab:blue", lw=2, label=r"$X_f$")
@@ -67,7 +67,7 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     _box(ax, inp.model.x_lower, inp.model.x_upper, color="k", ls="--", label="X")
     ax.set_title(r"Controllable sets and $X_{MPC}$ [4.53]" + f"  ($\\bar d$ = {d.c1.d_bar:.3g})")
     ax.legend(fontsize=7)
-    files.append(_save(fig, out / "x_mpc.png"))
+    files.append(save(fig, out / "x_mpc.png"))
 
     if online_res is not None:
         x = online_res.trajectory(0)
@@ -92,11 +92,12 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
         axs[1, 1].set_title("optimal cost $V_t$")
         for ax in axs.flat:
             ax.grid(alpha=0.3)
-        files.append(_save(fig, out / "online.png"))
+        files.append(save(fig, out / "online.png"))
     return files
 
 
-def _save(fig, path: Path) -> Path:
+def save(fig, path: Path) -> Path:
+    """Write a figure as PNG and free it (shared by the design and run reports)."""
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -116,4 +117,4 @@ def write_fleet_figure(reports: list[dict], out: Path) -> Path:
         ax.set_xlabel("prediction step l")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-    return _save(fig, out / "fleet_tightening.png")
+    return save(fig, out / "fleet_tightening.png")

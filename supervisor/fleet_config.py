@@ -68,7 +68,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         x0 = np.asarray(a.x0, dtype=float)
         if x0.shape != (model.n,):
             raise ScenarioError(f"{sc.name}: agents[{a.id}].x0: expected {model.n} numbers, got {x0.size}")
-        plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, slot=np.asarray(a.slot, dtype=float),
+        plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0,
                                 x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
                                 u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ()),
                                 clock_offset=a.clock.offset, clock_drift=a.clock.drift))

@@ -17,6 +17,7 @@ matplotlib.use("Agg")  # files only: no display on servers and in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from supervisor.design_figures import save  # noqa: E402
 from supervisor.recorder import read_events  # noqa: E402
 
 MARK_EVERY = 10  # heading markers every 10 recorded samples, as in Fig. 5.6
@@ -30,13 +31,6 @@ def _states(events):
             for k, v in e["x"].items():
                 xs[int(k)].append(v)
     return np.array(t), {k: np.array(v) for k, v in sorted(xs.items())}
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def write_report(run_dir: Path) -> list[Path]:
@@ -60,7 +54,7 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.set_title("Fleet trajectory (circles: initial positions; arrows: heading)")
     ax.legend()
-    files.append(_save(fig, run_dir / "trajectory.png"))
+    files.append(save(fig, run_dir / "trajectory.png"))
 
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i in ids:
@@ -74,7 +68,7 @@ def write_report(run_dir: Path) -> list[Path]:
     axs[2].set_ylabel("speed")
     axs[2].set_xlabel("t (s)")
     axs[0].legend(fontsize=7)
-    files.append(_save(fig, run_dir / "states.png"))
+    files.append(save(fig, run_dir / "states.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for a in range(len(ids)):
@@ -86,7 +80,7 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_ylabel("distance")
     ax.set_title("Inter-agent distances")
     ax.legend(fontsize=7, ncol=3)
-    files.append(_save(fig, run_dir / "distances.png"))
+    files.append(save(fig, run_dir / "distances.png"))
 
     links = defaultdict(list)
     for e in events:
@@ -101,7 +95,7 @@ def write_report(run_dir: Path) -> list[Path]:
         ax.set_ylabel("delay (s)")
         ax.set_title("Per-link delays (above the threshold: lost)")
         ax.legend(fontsize=6, ncol=4)
-        files.append(_save(fig, run_dir / "delays.png"))
+        files.append(save(fig, run_dir / "delays.png"))
 
     controls, costs = defaultdict(list), defaultdict(list)
     for e in events:
@@ -121,7 +115,7 @@ def write_report(run_dir: Path) -> list[Path]:
         ax1.legend(fontsize=7)
         ax2.set_ylabel("normalised cost V/max V")
         ax2.set_xlabel("t (s)")
-        files.append(_save(fig, run_dir / "controls_costs.png"))
+        files.append(save(fig, run_dir / "controls_costs.png"))
 
     rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
                    for k, v in summary.items() if k != "processes")

@@ -42,7 +42,6 @@ class PlantSpec:
     T: float
     plant: object  # VehicleModel at the fine step h (true parameters)
     x0: np.ndarray
-    slot: np.ndarray
     x_lower: np.ndarray
     x_upper: np.ndarray
     u_lower: np.ndarray

@@ -25,7 +25,8 @@ def formation_errors(events: list[dict], slots: dict[int, np.ndarray], leader: i
 
 
 def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
-    """V^i_t - max_j gamma_ij(V^j_t) [5.62] at every instant where i and its neighbours have costs.
+    """V^i_t - max_j gamma_ij(V^j_t) [5.62] at each of i's instants, V^j_t being j's latest cost
+    at or before t (agents sample on their own clocks, so instants differ).
 
     gamma_ij [5.91] with L_gw of the constant-velocity information model, and
     L_qw = lambda_max(S^ij) L_gw^2 |w|max [5.90] with |w|max the largest
@@ -51,9 +52,20 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
         L_gw = information_lipschitz(T)
         lam_S = float(np.linalg.eigvalsh(d.S_factor * Q).max())
         c = GainConstants(k=d.small_gain_k, L_gw=L_gw, L_qw=lam_S * L_gw**2 * w_max, Np=Np)
-        times = sorted(t for t in costs[i] if all(t in costs.get(j, {}) for j in js))
         lam_min = float(np.linalg.eigvalsh(Q).min())
-        out[i] = np.array([costs[i][t] - max(float(gain(c, costs[j][t], lam_min)) for j in js) for t in times])
+        held = {j: (np.array(sorted(costs.get(j, {}))), np.array([costs[j][t] for t in sorted(costs.get(j, {}))]))
+                for j in js}
+        rows = []
+        for t in sorted(costs[i]):
+            latest = []
+            for tj, vj in held.values():
+                k = np.searchsorted(tj, t + 1e-9) - 1
+                if k < 0:
+                    break
+                latest.append(vj[k])
+            else:
+                rows.append(costs[i][t] - max(float(gain(c, v, lam_min)) for v in latest))
+        out[i] = np.array(rows)
     return out
 
 

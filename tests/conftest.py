@@ -1,16 +1,13 @@
-"""Shared test helpers: free loopback ports, the interpreter for child processes."""
+"""Shared test helpers."""
 
 from __future__ import annotations
 
-import socket
-
 import pytest
+
+from bus.session import free_endpoint
 
 
 @pytest.fixture
 def endpoint() -> str:
-    """A loopback TCP endpoint on a port the OS just handed out, so parallel tests never collide."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    return f"tcp/127.0.0.1:{port}"
+    """A loopback endpoint on a port the OS just handed out, so parallel tests never collide."""
+    return free_endpoint()
