@@ -176,6 +176,9 @@ def peak_rss_mb() -> float:
 def main(cfg: AgentConfig) -> int:
     keys = RunKeys(cfg.run)
     agent = Agent(cfg)
+    # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
+    warm = np.zeros((cfg.Np + 1, cfg.model.nz))
+    codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), warm)
     with open_session(connector(cfg.endpoint)) as session:
         measurements = Inbox(session, keys.measure(cfg.id))
         deliveries = Inbox(session, keys.deliver(cfg.id))
@@ -191,6 +194,10 @@ def main(cfg: AgentConfig) -> int:
                           cfg.id, cfg.silence_s)
                 code = 3
                 break
+            newer = measurements.drain()
+            if newer:  # wall clock, fallen behind: answer the newest measurement only
+                agent.counts["skipped_measurements"] += len(newer)
+                item = newer[-1]
             try:
                 m = decode_measurement(item[1])
             except MessageError as exc:
@@ -208,6 +215,8 @@ def main(cfg: AgentConfig) -> int:
                 if d is None:
                     agent.counts["missing_deliveries"] += 1
                     break
+                agent.receive(d[1], now)
+            for d in deliveries.drain():  # wall clock: nothing is announced, take what has arrived
                 agent.receive(d[1], now)
             control, packet = agent.step(now, np.asarray(m.x))
             if agent.seq == 1:  # `dnmpc bench agent` reads this line

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+from enum import StrEnum
 
 import typer
 import zenoh
@@ -19,6 +20,11 @@ app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_
                   help="Robust distributed NMPC of vehicle fleets over Zenoh.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; results as JSON with --json.")
 app.add_typer(bench_app, name="bench")
+
+
+class ClockMode(StrEnum):
+    lockstep = "lockstep"
+    wall = "wall"
 
 
 class ExitError(Exception):
@@ -190,8 +196,10 @@ def supervisor_cmd(
     out: str = typer.Option("runs/last", "--out", help="Run directory."),
     seed: int = typer.Option(-1, "--seed", help="Seed of delays and noise (default: the scenario's)."),
     duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds (default: the scenario's)."),
+    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
 ) -> None:
-    """The supervisor alone: plants, network emulator, reference clock (lockstep)."""
+    """The supervisor alone: plants, network emulator, reference clock."""
     import os
     from pathlib import Path
 
@@ -202,9 +210,9 @@ def supervisor_cmd(
     _logging()
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
-    cfg = supervisor_config(sc, listen, run, Path(out), seed, duration)
+    cfg = supervisor_config(sc, listen, run, Path(out), seed, duration, str(clock), rtf)
     core = sup_run.main(cfg)
-    s = write_summary(Path(out), sc, seed, "lockstep", core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
+    s = write_summary(Path(out), sc, seed, str(clock), core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     print(f"run {sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s, min separation "
           f"{s['min_separation']:.2f} (R_min {s['r_min']}), collisions {s['collisions']}, packets {s['packets']}",
           file=sys.stderr)
@@ -230,7 +238,8 @@ def agent_cmd(
 @app.command("up")
 def up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
-    clock: str = typer.Option("lockstep", "--clock", help="lockstep (wall: not yet)."),
+    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
     seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
     duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
     out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
@@ -240,12 +249,10 @@ def up_cmd(
 
     from supervisor.launcher import up
 
-    if clock != "lockstep":
-        raise ExitError(f"--clock: {clock!r} not available yet (allowed: lockstep)")
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder)
+    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf)
     summary = folder / "summary.json"
     if summary.exists():
         print(summary.read_text())

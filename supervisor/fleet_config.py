@@ -57,7 +57,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
 
 
 def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
-                      duration: float | None) -> SupervisorConfig:
+                      duration: float | None, clock: str = "lockstep", rtf: float = 1.0) -> SupervisorConfig:
     plants = []
     for a in sc.agents:
         model = fleet_model(sc, a)
@@ -91,4 +91,4 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=_leader(sc), r_min=sc.r_min, seed=seed,
-                            record_every=round(0.1 / PLANT_STEP_S))
+                            record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf)

@@ -40,12 +40,14 @@ def _stop(procs: list[subprocess.Popen]) -> None:
             p.wait()
 
 
-def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path) -> int:
+def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
+       clock: str = "lockstep", rtf: float = 1.0) -> int:
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
-               "--seed", str(seed)] + (["--duration", str(duration)] if duration is not None else [])
+               "--seed", str(seed), "--clock", clock, "--rtf", str(rtf)] + (
+                   ["--duration", str(duration)] if duration is not None else [])
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     roles = [("supervisor", 0, sup_cmd)] + [
         ("agent", i, [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run])

@@ -1,6 +1,11 @@
-"""The supervisor process: true plants, network emulator, reference clock (lockstep).
+"""The supervisor process: true plants, network emulator, reference clock.
 
-Simulated time advances in fine steps h. At each agent's sampling instant it
+Two clocks. wall: simulated time follows the wall clock times a real-time
+factor; measurements go out on time, nothing waits, a control is applied
+when it arrives, and one arriving after the agent's next sampling instant
+is a deadline miss. lockstep (below): reproducible, as fast as the CPUs.
+
+Lockstep: simulated time advances in fine steps h. At each agent's sampling instant it
 first releases the deliveries due by then (released by simulated time, so
 none overtakes an agent's solve), then sends the agent its measurement,
 which announces how many deliveries to take, and waits until every due
@@ -76,6 +81,8 @@ class SupervisorConfig:
     r_min: float
     seed: int
     record_every: int  # fine steps between recorded states
+    clock: str = "lockstep"  # or "wall"
+    rtf: float = 1.0  # wall: simulated seconds per wall second
 
 
 def main(cfg: SupervisorConfig) -> dict:
@@ -89,6 +96,8 @@ def main(cfg: SupervisorConfig) -> dict:
     spec = {p.id: p for p in cfg.plants}
     stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0, "rejected": 0}
     delays, solve_ms, codec_err, sources, offset_err = [], [], [], [], []
+    deadline_misses = 0
+    wall = cfg.clock == "wall"
     min_sep, collisions, violations = math.inf, 0, 0
     pending: list[tuple[float, int, int, bytes]] = []
     seq = 0
@@ -115,8 +124,57 @@ def main(cfg: SupervisorConfig) -> dict:
         announced = {i: 0 for i in ids}
         progress_every = round(PROGRESS_EVERY_S / cfg.h)
         run0 = time.perf_counter()
+
+        def handle(item, t: float, n: int) -> tuple[str, int]:
+            """A plan (carried along the graph) or a control (applied now); returns what it was."""
+            nonlocal seq, deadline_misses
+            key, data = item
+            sender = keys.parse_id(key)
+            if "/plan/" in key:
+                stats["sent"] += 1
+                try:  # validated here too: a malformed packet is counted, never carried
+                    pkt = decode_packet(data)
+                except PacketError as exc:
+                    stats["rejected"] += 1
+                    log.warning("supervisor: packet of agent %d rejected: %s", sender, exc)
+                    return "plan", sender
+                plans = 1 + (pkt.relay is not None)
+                for dst in cfg.receivers.get(sender, []):
+                    fate, delay = cfg.links[(sender, dst)].sample(rng)
+                    stats[str(fate)] += 1
+                    rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
+                              plans=plans, np=pkt.plan.np, n=pkt.plan.n)
+                    if fate is Fate.delivered:
+                        delays.append(delay)
+                        seq += 1
+                        heapq.heappush(pending, (t + delay, seq, dst, data))
+                return "plan", sender
+            try:
+                c = decode_control(data)
+            except MessageError as exc:
+                stats["rejected"] += 1
+                log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
+                return "bad", sender
+            ps = spec[sender]
+            late = (n - c.step) * cfg.h > ps.T + 1e-9  # past the agent's next sampling instant
+            deadline_misses += late
+            u[sender] = np.clip(np.asarray(c.u), ps.u_lower, ps.u_upper)
+            solve_ms.append(c.solve_ms)
+            codec_err.append(c.codec_error)
+            sources.append(c.source)
+            offset_err.append(c.offset_estimate - (ps.local_time(c.step * cfg.h) - c.step * cfg.h))
+            rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
+                      cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
+            return "control", sender
+
         for n in range(n_steps + 1):
             t = n * cfg.h
+            if wall:  # pace simulated time to the wall clock, then take whatever has arrived
+                ahead = run0 + t / cfg.rtf - time.perf_counter()
+                if ahead > 0:
+                    time.sleep(ahead)
+                for item in inbox.drain():
+                    handle(item, t, n)
             if n and n % progress_every == 0:
                 lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
                 log.info("t %6.1f / %.1f s  real-time factor %5.2f  min separation %6.2f  packets lost %d / %d",
@@ -130,54 +188,19 @@ def main(cfg: SupervisorConfig) -> dict:
             for i in due:
                 next_k[i] += 1
             if due and n < n_steps:
+                waiting = {("plan", i) for i in due} | {("control", i) for i in due}
                 for i in due:
+                    # wall: nothing is announced; the agent takes whatever has arrived
                     measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(x[i]),
-                                                                  n_deliveries=announced[i],
+                                                                  n_deliveries=0 if wall else announced[i],
                                                                   local_time=spec[i].local_time(t))))
                     announced[i] = 0
-                waiting = {("plan", i) for i in due} | {("control", i) for i in due}
-                while waiting:
+                while not wall and waiting:  # lockstep: every due agent answers before time moves
                     item = inbox.get(timeout=ANSWER_TIMEOUT_S)
                     if item is None:
                         raise RuntimeError(f"supervisor: no answer from agents "
                                            f"{sorted({i for _, i in waiting})} at t = {t:.2f} s")
-                    key, data = item
-                    sender = keys.parse_id(key)
-                    if "/plan/" in key:
-                        waiting.discard(("plan", sender))
-                        stats["sent"] += 1
-                        try:  # validated here too: a malformed packet is counted, never carried
-                            pkt = decode_packet(data)
-                        except PacketError as exc:
-                            stats["rejected"] += 1
-                            log.warning("supervisor: packet of agent %d rejected: %s", sender, exc)
-                            continue
-                        plans = 1 + (pkt.relay is not None)
-                        for dst in cfg.receivers.get(sender, []):
-                            fate, delay = cfg.links[(sender, dst)].sample(rng)
-                            stats[str(fate)] += 1
-                            rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
-                                      plans=plans, np=pkt.plan.np, n=pkt.plan.n)
-                            if fate is Fate.delivered:
-                                delays.append(delay)
-                                seq += 1
-                                heapq.heappush(pending, (t + delay, seq, dst, data))
-                    else:
-                        try:
-                            c = decode_control(data)
-                        except MessageError as exc:
-                            stats["rejected"] += 1
-                            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
-                            continue
-                        waiting.discard(("control", sender))
-                        ps = spec[sender]
-                        u[sender] = np.clip(np.asarray(c.u), ps.u_lower, ps.u_upper)
-                        solve_ms.append(c.solve_ms)
-                        codec_err.append(c.codec_error)
-                        sources.append(c.source)
-                        offset_err.append(c.offset_estimate - (ps.local_time(t) - t))
-                        rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                                  cost=None if math.isnan(c.cost) else c.cost)
+                    waiting.discard(handle(item, t, n))
             if n % cfg.record_every == 0:
                 rec.event("state", t=t, x={str(i): x[i].tolist() for i in ids})
             pos = [x[i][:2] for i in ids]
@@ -210,4 +233,5 @@ def main(cfg: SupervisorConfig) -> dict:
         "solver_failures": int(sum(s != "optimal" for s in sources)), "solves": len(sources),
         "codec_max_error": max(codec_err) if codec_err else None,
         "clock_offset_error_max": float(np.max(np.abs(offset_err))) if offset_err else None,
+        "deadline_misses": int(deadline_misses),
     }

@@ -101,7 +101,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
                                 "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures")},
         "solves": core["solves"],
         "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
-        "deadline_misses": 0,  # lockstep: simulated time waits for every solve
+        "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
         "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
                             "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
         "compression": {"codec": codec.spec, "ratio": ratio, "max_error": core["codec_max_error"]},

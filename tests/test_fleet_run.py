@@ -157,3 +157,19 @@ def test_agents_sample_on_their_own_clocks_and_estimate_offsets(tmp_path):
     # Lockstep hands each agent its beacon without delay: the estimate is exact to rounding.
     assert s["clock_sync"]["offset_error_max"] <= 1e-9
     assert s["packets"]["delivered"] > 0 and s["solver_failures"] == 0
+
+
+def test_wall_clock_mode_paces_simulated_time(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--clock", "wall",
+                        "--rtf", "2", "--duration", "3", "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=RUN_TIMEOUT_S)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["clock"] == "wall"
+    # Paced: 3 simulated seconds at twice real time cannot take less than 1.5 s of wall time.
+    assert s["wall_time_s"] >= 1.5
+    # Every sampling instant of the three agents (30 each) was answered; nothing waits in wall mode,
+    # so the answers to the last instants may still be in flight when the run ends: one per agent.
+    assert 87 <= s["solves"] <= 90
+    assert isinstance(s["deadline_misses"], int) and 0 <= s["deadline_misses"] <= s["solves"]
+    assert s["collisions"] == 0
