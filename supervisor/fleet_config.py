@@ -11,7 +11,7 @@ from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
 from agents.process import AgentConfig
 from agents.reference import WaypointPath
-from supervisor.network.link_model import LinkModel
+from supervisor.network.link_model import Burst, LinkModel
 from supervisor.run import PlantSpec, SupervisorConfig
 from supervisor.scenario import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
 
@@ -64,11 +64,16 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         ratio = model.T / PLANT_STEP_S
         if abs(ratio - round(ratio)) > 1e-9:
             raise ScenarioError(f"{sc.name}: agents[{a.id}].T: {model.T} is not a multiple of {PLANT_STEP_S} s")
-        plant = build_model(a.model or sc.defaults.model, PLANT_STEP_S, {**sc.defaults.params, **a.params})
+        plant = build_model(a.model or sc.defaults.model, PLANT_STEP_S,
+                            {**sc.defaults.params, **a.params, **sc.defaults.plant, **a.plant})  # mismatch
         x0 = np.asarray(a.x0, dtype=float)
         if x0.shape != (model.n,):
             raise ScenarioError(f"{sc.name}: agents[{a.id}].x0: expected {model.n} numbers, got {x0.size}")
-        plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0,
+        noise = np.zeros(model.n) if not sc.defaults.measurement_noise else np.asarray(
+            sc.defaults.measurement_noise, dtype=float)
+        if noise.shape != (model.n,):
+            raise ScenarioError(f"{sc.name}: defaults.measurement_noise: expected {model.n} numbers for agent {a.id}")
+        plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, noise=noise,
                                 x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
                                 u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ()),
                                 clock_offset=a.clock.offset, clock_drift=a.clock.drift))
@@ -84,7 +89,15 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
             o = overrides.pop((src, dst), None)
             dl = o.delay if o is not None and o.delay is not None else net.delay
             loss = o.loss if o is not None and o.loss is not None else net.loss
-            links[(src, dst)] = LinkModel(dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar, loss=loss)
+            b = o.burst if o is not None and o.burst is not None else net.burst
+            down = [tuple(iv) for iv in (o.down if o is not None else [])]
+            for part in net.partitions:  # src and dst in different groups: the link is down meanwhile
+                group = {i: g for g, members in enumerate(part.groups) for i in members}
+                if group.get(src) != group.get(dst):
+                    down.append((part.start, part.end))
+            links[(src, dst)] = LinkModel(
+                dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar, loss=loss,
+                burst=None if b is None else Burst(b.p_gb, b.p_bg, b.loss_good, b.loss_bad), down=tuple(down))
     if overrides:
         src, dst = next(iter(overrides))
         raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")

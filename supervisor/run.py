@@ -47,6 +47,7 @@ class PlantSpec:
     T: float
     plant: object  # VehicleModel at the fine step h (true parameters)
     x0: np.ndarray
+    noise: np.ndarray  # measurement noise, std per state
     x_lower: np.ndarray
     x_upper: np.ndarray
     u_lower: np.ndarray
@@ -100,6 +101,7 @@ def main(cfg: SupervisorConfig) -> dict:
     wall = cfg.clock == "wall"
     min_sep, collisions, violations = math.inf, 0, 0
     pending: list[tuple[float, int, int, bytes]] = []
+    link_state = {k: {} for k in cfg.links}  # burst-loss state of every link
     seq = 0
     wall0 = time.perf_counter()
     n_steps = round(cfg.duration / cfg.h)
@@ -140,7 +142,7 @@ def main(cfg: SupervisorConfig) -> dict:
                     return "plan", sender
                 plans = 1 + (pkt.relay is not None)
                 for dst in cfg.receivers.get(sender, []):
-                    fate, delay = cfg.links[(sender, dst)].sample(rng)
+                    fate, delay = cfg.links[(sender, dst)].sample(rng, t, link_state[(sender, dst)])
                     stats[str(fate)] += 1
                     rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
                               plans=plans, np=pkt.plan.np, n=pkt.plan.n)
@@ -191,7 +193,8 @@ def main(cfg: SupervisorConfig) -> dict:
                 waiting = {("plan", i) for i in due} | {("control", i) for i in due}
                 for i in due:
                     # wall: nothing is announced; the agent takes whatever has arrived
-                    measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(x[i]),
+                    y = x[i] + rng.normal(0.0, 1.0, x[i].size) * spec[i].noise  # noisy measurement
+                    measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(y),
                                                                   n_deliveries=0 if wall else announced[i],
                                                                   local_time=spec[i].local_time(t))))
                     announced[i] = 0

@@ -119,6 +119,8 @@ def design_inputs(sc: Scenario):
 class FleetDefaults(_Strict):
     model: str = "auv"
     params: dict = Field(default_factory=dict)
+    plant: dict = Field(default_factory=dict)  # the TRUE plant's parameter overrides (model mismatch)
+    measurement_noise: list[float] = Field(default_factory=list)  # std per state, Gaussian
     T: float = Field(0.1, gt=0)
     Np: int = Field(20, ge=2)
     Nc: int = Field(8, ge=1)
@@ -145,6 +147,7 @@ class FleetAgent(_Strict):
     x0: list[float]
     model: str | None = None
     params: dict = Field(default_factory=dict)
+    plant: dict = Field(default_factory=dict)
     T: float | None = Field(None, gt=0)
     Np: int | None = Field(None, ge=2)
     Nc: int | None = Field(None, ge=1)
@@ -166,6 +169,15 @@ class Delay(_Strict):
     high: float = Field(0.0, ge=0)
 
 
+class BurstSpec(_Strict):
+    """Gilbert-Elliott burst loss: transition probabilities per packet, loss in each state."""
+
+    p_gb: float = Field(ge=0, le=1)
+    p_bg: float = Field(ge=0, le=1)
+    loss_good: float = Field(0.0, ge=0, le=1)
+    loss_bad: float = Field(1.0, ge=0, le=1)
+
+
 class LinkSpec(_Strict):
     """Settings of one directed link, overriding the network's defaults."""
 
@@ -173,6 +185,16 @@ class LinkSpec(_Strict):
     dst: int = Field(alias="to")
     delay: Delay | None = None
     loss: float | None = Field(None, ge=0, le=1)
+    burst: BurstSpec | None = None
+    down: list[list[float]] = Field(default_factory=list)  # [[start, end], ...] s
+
+
+class Partition(_Strict):
+    """From start to end, packets cross only within a group."""
+
+    start: float = Field(ge=0)
+    end: float = Field(gt=0)
+    groups: list[list[int]] = Field(min_length=2)
 
 
 class Network(_Strict):
@@ -180,7 +202,9 @@ class Network(_Strict):
     threshold: float | None = Field(None, gt=0)
     delay: Delay = Field(default_factory=Delay)
     loss: float = Field(0.0, ge=0, le=1)  # independent random loss per packet
+    burst: BurstSpec | None = None  # on every link unless a link says otherwise
     links: list[LinkSpec] = Field(default_factory=list)
+    partitions: list[Partition] = Field(default_factory=list)
 
 
 class Uncertainty(_Strict):
