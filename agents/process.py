@@ -63,8 +63,7 @@ class AgentConfig:
 @dataclass
 class _Known:
     traj: Trajectory  # on reference time
-    stamp: float  # reference time of its first sample
-    hops: int
+    stamp: float  # reference time of its first sample (the origin's: two-hop delays add up)
 
 
 def _trajectory(plan: Plan, offset: float) -> Trajectory:
@@ -99,7 +98,7 @@ class Agent:
             self.counts["stale"] += 1
             return
         self.counts["received"] += 1
-        known = _Known(_trajectory(pkt.plan, pkt.offset), sent, 1)
+        known = _Known(_trajectory(pkt.plan, pkt.offset), sent)
         if pkt.agent_id in self.cfg.neighbours:
             old = self.plans.get(pkt.agent_id)
             if old is None or old.stamp < known.stamp:
@@ -112,7 +111,7 @@ class Agent:
         for plan, hops, offset in candidates:
             stamp = plan.stamp - offset
             if self.leader_plan is None or stamp > self.leader_plan.stamp:
-                self.leader_plan = _Known(_trajectory(plan, offset), stamp, hops)
+                self.leader_plan = _Known(_trajectory(plan, offset), stamp)
                 self.leader_packet_plan = (plan, hops, offset)
 
     def goal(self, t: float, z0: np.ndarray) -> np.ndarray:

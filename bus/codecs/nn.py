@@ -116,10 +116,6 @@ class NNCodec(Codec):
         self._warm = (a, b)
         return self.pack(t.size, x.shape[1], a, b, w * scale[:, None], mu + scale * c)
 
-    def reset(self) -> None:
-        """Forget the warm start (e.g. after a jump in the plan)."""
-        self._warm = None
-
     def _decode(self, parts, times, n):
         a, b, w, c = parts
         w = w.reshape(n, self.param)
