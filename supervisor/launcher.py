@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -20,11 +21,53 @@ from bus.session import free_endpoint
 from supervisor.report import write_report
 
 GRACE_S = 10.0
+_PROGRESS = re.compile(r"progress t ([\d.]+) / ([\d.]+) s  real-time factor ([\d.]+)  min separation ([\d.]+|inf)"
+                       r"  packets lost (\d+) / (\d+)")
 
 
-def _pump(proc: subprocess.Popen, prefix: str) -> None:
+def parse_progress(line: str) -> dict | None:
+    """The numbers of a supervisor progress line (run.PROGRESS_FORMAT), or None."""
+    m = _PROGRESS.search(line)
+    if m is None:
+        return None
+    t, total, rtf, sep, lost, sent = m.groups()
+    return {"t": float(t), "total": float(total), "rtf": float(rtf), "min_separation": float(sep),
+            "lost": int(lost), "packets": int(sent)}
+
+
+class _Bar:
+    """A rich progress bar on a terminal; elsewhere (CI, pipes) the plain lines pass through."""
+
+    def __init__(self):
+        self.progress = None
+        if sys.stderr.isatty():
+            from rich.progress import BarColumn, Progress, TextColumn
+
+            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                                     TextColumn("{task.fields[info]}"), transient=False)
+            self.task = self.progress.add_task("simulated", total=1.0, info="starting")
+            self.progress.start()
+
+    def show(self, prefix: str, line: str) -> None:
+        if self.progress is None:
+            sys.stderr.write(f"{prefix} {line}")
+            return
+        p = parse_progress(line)
+        if p is None:  # logs print above the bar; "[agent 1]" is not rich markup
+            self.progress.console.print(f"{prefix} {line.rstrip()}", markup=False, highlight=False)
+            return
+        self.progress.update(self.task, completed=p["t"], total=p["total"],
+                             info=f"t {p['t']:.1f}/{p['total']:.0f} s  x{p['rtf']:.2f} real time  "
+                                  f"min sep {p['min_separation']:.2f}  lost {p['lost']}/{p['packets']}")
+
+    def stop(self) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def _pump(proc: subprocess.Popen, prefix: str, bar: _Bar) -> None:
     for line in proc.stdout:
-        sys.stderr.write(f"{prefix} {line}")
+        bar.show(prefix, line)
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
@@ -53,10 +96,11 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
         ("agent", i, [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run])
         for i in agent_ids]
     procs, threads = [], []
+    bar = _Bar()
     for role, i, cmd in roles:
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
-        t = threading.Thread(target=_pump, args=(p, prefix), daemon=True)
+        t = threading.Thread(target=_pump, args=(p, prefix, bar), daemon=True)
         t.start()
         procs.append(p)
         threads.append(t)
@@ -87,6 +131,7 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
         _stop(procs)
         for t in threads:
             t.join(timeout=2)
+        bar.stop()
     if code == 0 and any(p.returncode != 0 for p in procs):
         code = 1
     summary_path = out / "summary.json"

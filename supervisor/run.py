@@ -39,6 +39,8 @@ log = logging.getLogger("dnmpc.supervisor")
 READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
+# The progress line; `dnmpc up` parses it into its progress bar (supervisor/launcher.py).
+PROGRESS_FORMAT = "progress t %.2f / %.2f s  real-time factor %.2f  min separation %.2f  packets lost %d / %d"
 
 
 @dataclass(frozen=True)
@@ -179,8 +181,7 @@ def main(cfg: SupervisorConfig) -> dict:
                     handle(item, t, n)
             if n and n % progress_every == 0:
                 lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
-                log.info("t %6.1f / %.1f s  real-time factor %5.2f  min separation %6.2f  packets lost %d / %d",
-                         t, cfg.duration, t / (time.perf_counter() - run0), min_sep, lost,
+                log.info(PROGRESS_FORMAT, t, cfg.duration, t / (time.perf_counter() - run0), min_sep, lost,
                          lost + stats["delivered"])
             while pending and pending[0][0] <= t + 1e-12:
                 _, _, dst, data = heapq.heappop(pending)
@@ -220,6 +221,9 @@ def main(cfg: SupervisorConfig) -> dict:
             if n < n_steps:
                 for i in ids:
                     x[i] = spec[i].plant.step(x[i], u[i])
+        lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
+        log.info(PROGRESS_FORMAT, n_steps * cfg.h, cfg.duration, n_steps * cfg.h / (time.perf_counter() - run0),
+                 min_sep, lost, lost + stats["delivered"])  # the end, for the progress bar
         for i in ids:
             measure[i].put(encode_measurement(Measurement(step=n_steps, t_ref=n_steps * cfg.h, x=tuple(x[i]),
                                                           n_deliveries=0, stop=True)))
