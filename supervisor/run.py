@@ -123,11 +123,16 @@ def main(cfg: SupervisorConfig) -> dict:
                 continue
             if str(sample.kind) == "SampleKind.PUT" and "/alive/agent/" in str(sample.key_expr):
                 ready.add(keys.parse_id(str(sample.key_expr)))
-        log.info("supervisor: %d agents ready, running %.1f s in lockstep", len(ids), cfg.duration)
+        log.info("supervisor: %d agents ready, running %.1f s (%s clock)", len(ids), cfg.duration, cfg.clock)
         rec.event("start", ids=ids, pid=os.getpid())
         announced = {i: 0 for i in ids}
         progress_every = round(PROGRESS_EVERY_S / cfg.h)
         run0 = time.perf_counter()
+
+        def progress(t: float) -> None:
+            lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
+            log.info(PROGRESS_FORMAT, t, cfg.duration, t / (time.perf_counter() - run0), min_sep, lost,
+                     lost + stats["delivered"])
 
         def handle(item, t: float, n: int) -> tuple[str, int]:
             """A plan (carried along the graph) or a control (applied now); returns what it was."""
@@ -180,9 +185,7 @@ def main(cfg: SupervisorConfig) -> dict:
                 for item in inbox.drain():
                     handle(item, t, n)
             if n and n % progress_every == 0:
-                lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
-                log.info(PROGRESS_FORMAT, t, cfg.duration, t / (time.perf_counter() - run0), min_sep, lost,
-                         lost + stats["delivered"])
+                progress(t)
             while pending and pending[0][0] <= t + 1e-12:
                 _, _, dst, data = heapq.heappop(pending)
                 deliver[dst].put(data)
@@ -221,19 +224,17 @@ def main(cfg: SupervisorConfig) -> dict:
             if n < n_steps:
                 for i in ids:
                     x[i] = spec[i].plant.step(x[i], u[i])
-        lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
-        log.info(PROGRESS_FORMAT, n_steps * cfg.h, cfg.duration, n_steps * cfg.h / (time.perf_counter() - run0),
-                 min_sep, lost, lost + stats["delivered"])  # the end, for the progress bar
+        progress(n_steps * cfg.h)  # the end, for the progress bar
         for i in ids:
             measure[i].put(encode_measurement(Measurement(step=n_steps, t_ref=n_steps * cfg.h, x=tuple(x[i]),
                                                           n_deliveries=0, stop=True)))
         inbox.close()
     rec.event("stop", t=n_steps * cfg.h)
     rec.close()
-    wall = time.perf_counter() - wall0
+    wall_s = time.perf_counter() - wall0
     pct = lambda v, q: float(np.percentile(v, q)) if len(v) else None  # noqa: E731
     return {
-        "sim_time_s": n_steps * cfg.h, "wall_time_s": wall, "min_separation": min_sep, "r_min": cfg.r_min,
+        "sim_time_s": n_steps * cfg.h, "wall_time_s": wall_s, "min_separation": min_sep, "r_min": cfg.r_min,
         "collisions": int(collisions), "constraint_violations": int(violations), "packets": stats,
         "delay_s": {"p50": pct(delays, 50), "p95": pct(delays, 95), "max": max(delays) if delays else None},
         "solve_ms": {"p50": pct(solve_ms, 50), "p95": pct(solve_ms, 95), "max": max(solve_ms) if solve_ms else None},
