@@ -157,7 +157,7 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
     ids = [a.id for a in sc.agents] if agent == -1 else [agent]
     reports = [design_agent(fleet_design_inputs(sc, i)) for i in ids]
     order, A = sc.adjacency()
-    leader = next(a.id for a in sc.agents if a.role == "leader")
+    leader = sc.leader
     graph = {"strongly_connected": strongly_connected(A),
              "spanning_tree_from_leader": has_spanning_tree(A, order.index(leader)),
              "receives_from": {str(k): v for k, v in sc.receives_from().items()}}

@@ -26,10 +26,6 @@ def _spec(sc: FleetScenario, agent_id: int):
     raise ScenarioError(f"{sc.name}: --id {agent_id}: no such agent (ids {[a.id for a in sc.agents]})")
 
 
-def _leader(sc: FleetScenario) -> int:
-    return next(a.id for a in sc.agents if a.role == "leader")
-
-
 def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
     a = _spec(sc, agent_id)
     d = sc.defaults
@@ -37,7 +33,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
     nz = model.nz
     Q = np.diag(d.Q)
     neighbours = tuple(sc.receives_from()[agent_id])
-    leader = _leader(sc)
+    leader = sc.leader
     slots = {b.id: np.asarray(b.slot, dtype=float) for b in sc.agents}
     S = []
     align = np.zeros((len(neighbours), nz))
@@ -103,5 +99,5 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
-                            receivers=receivers, links=links, leader=_leader(sc), r_min=sc.r_min, seed=seed,
+                            receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
                             record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf)

@@ -240,6 +240,11 @@ class FleetScenario(_Strict):
         return v
 
     @property
+    def leader(self) -> int:
+        """The id of the one agent with role = "leader" (validated at load)."""
+        return next(a.id for a in self.agents if a.role == "leader")
+
+    @property
     def delta_bar(self) -> float:
         """The delay threshold Delta_bar: given, or R_min / v_max [5.23]."""
         return self.network.threshold or self.r_min / self.network.v_max

@@ -71,7 +71,7 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
 
 def _small_gain(events, scenario) -> dict:
     margins = small_gain_margins(events, scenario)
-    leader = next(a.id for a in scenario.agents if a.role == "leader")
+    leader = scenario.leader
     if not margins:
         return {"min_margin": None, "holds": None, "leader_min_margin": None}
     all_m = np.concatenate([m for m in margins.values() if len(m)]) if any(len(m) for m in margins.values()) else []
@@ -87,7 +87,7 @@ def _small_gain(events, scenario) -> dict:
 def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
     events = read_events(out / "events.jsonl")
     slots = {a.id: np.asarray(a.slot, dtype=float) for a in scenario.agents}
-    leader = next(a.id for a in scenario.agents if a.role == "leader")
+    leader = scenario.leader
     fe = formation_errors(events, slots, leader)
     after = fe[int(SETTLE_FRACTION * len(fe)):] if len(fe) else fe
     packets = [e for e in events if e["ev"] == "packet"]
