@@ -24,7 +24,10 @@ _DONE = re.compile(r"agent (\d+) done: .*, peak RSS (\d+) MB")
 
 
 def run_codec(codec: str) -> dict:
-    text = Path("scenarios/triangle.toml").read_text().replace('codec = "nn:8"', f'codec = "{codec}"')
+    text = Path("scenarios/triangle.toml").read_text()
+    if 'codec = "nn:8"' not in text:  # else every run would silently measure the same codec
+        raise RuntimeError('bench agent: scenarios/triangle.toml no longer says codec = "nn:8"')
+    text = text.replace('codec = "nn:8"', f'codec = "{codec}"')
     with tempfile.TemporaryDirectory() as tmp:
         scenario = Path(tmp) / "bench.toml"
         scenario.write_text(text)

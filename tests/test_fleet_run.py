@@ -15,6 +15,7 @@ import pytest
 
 from supervisor.recorder import read_events
 from supervisor.scenario import load_any
+from tests.helpers import scenario_variant
 
 RUN_TIMEOUT_S = 300
 
@@ -61,12 +62,9 @@ def test_summary_contract_and_processes(v5_run):
 
 
 def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
-    text = Path("scenarios/triangle.toml").read_text()
-    text = text.replace('delay = { dist = "uniform", low = 0.1, high = 0.6 }',
-                        'delay = { dist = "uniform", low = 2.0, high = 3.0 }')
-    assert "low = 2.0" in text
-    scenario = tmp_path / "lossy.toml"
-    scenario.write_text(text)
+    scenario = scenario_variant(tmp_path, "scenarios/triangle.toml",
+                                'delay = { dist = "uniform", low = 0.1, high = 0.6 }',
+                                'delay = { dist = "uniform", low = 2.0, high = 3.0 }')
     r = up(str(scenario), tmp_path / "run", 3.0)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -96,8 +94,8 @@ def test_killing_an_agent_stops_the_run(tmp_path):
 
 def test_asymmetric_per_link_delays_and_random_loss(tmp_path):
     """1 -> 2 slow, 2 -> 1 fast, 3 -> 1 lossy: each link gets what the scenario says."""
-    text = Path("scenarios/triangle.toml").read_text().replace(
-        "[uncertainty]",
+    scenario = scenario_variant(
+        tmp_path, "scenarios/triangle.toml", "[uncertainty]",
         """[[network.links]]
 from = 1
 to = 2
@@ -114,8 +112,6 @@ to = 1
 loss = 0.5
 
 [uncertainty]""")
-    scenario = tmp_path / "asym.toml"
-    scenario.write_text(text)
     r = up(str(scenario), tmp_path / "run", 4.0)
     assert r.returncode == 0, r.stderr[-3000:]
     ev = [e for e in read_events(tmp_path / "run" / "events.jsonl") if e["ev"] == "packet"]

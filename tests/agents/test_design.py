@@ -15,6 +15,7 @@ from agents.design.small_gain import GainConstants, gain, has_spanning_tree, lap
 from agents.design.terminal_set import LMI_TOL, Polytope, accepted, terminal_lmi, vertex_systems
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
 from supervisor.scenario import ScenarioError, design_inputs, load_any, load_scenario
+from tests.helpers import scenario_variant
 
 SCENARIO = "scenarios/oscillator.toml"
 # IPOPT (Algorithm 5's inner solver) relaxes every bound by bound_relax_factor = 1e-8, relative.
@@ -166,8 +167,7 @@ def test_design_cli_json(tmp_path):
 
 
 def test_bad_scenario_field_is_one_line(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(open(SCENARIO).read().replace("Nc = 5", "Nc = 50"))
+    bad = scenario_variant(tmp_path, SCENARIO, "Nc = 5", "Nc = 50", "bad.toml")
     with pytest.raises(ScenarioError, match=r"agent\.Nc: Value error, must not exceed Np = 12"):
         load_scenario(bad)
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", str(bad), "--json"],

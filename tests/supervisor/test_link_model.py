@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from supervisor.fleet_config import supervisor_config
 from supervisor.network.link_model import Burst, Fate, LinkModel
 from supervisor.scenario import ScenarioError, load_any
+from tests.helpers import scenario_variant
 
 N = 200_000  # packets per statistic: the binomial standard error of a rate near 0.2 is 1e-3
 
@@ -44,37 +43,31 @@ def test_down_intervals_lose_everything_inside_only():
 
 
 def test_partitions_take_down_links_between_groups(tmp_path):
-    text = Path("scenarios/v5.toml").read_text().replace("[uncertainty]", """[[network.partitions]]
+    f = scenario_variant(tmp_path, "scenarios/v5.toml", "[uncertainty]", """[[network.partitions]]
 start = 10.0
 end = 20.0
 groups = [[1, 2, 3], [4, 5]]
 
 [uncertainty]""")
-    f = tmp_path / "part.toml"
-    f.write_text(text)
     cfg = supervisor_config(load_any(f), "tcp/127.0.0.1:1", "r", tmp_path, 0, None)
     assert cfg.links[(2, 4)].down == ((10.0, 20.0),)  # crosses the partition
     assert cfg.links[(4, 5)].down == () and cfg.links[(1, 2)].down == ()  # within a group
 
 
 def test_link_override_must_be_an_edge(tmp_path):
-    text = Path("scenarios/v5.toml").read_text().replace("[uncertainty]", """[[network.links]]
+    f = scenario_variant(tmp_path, "scenarios/v5.toml", "[uncertainty]", """[[network.links]]
 from = 4
 to = 2
 loss = 0.5
 
 [uncertainty]""")
-    f = tmp_path / "bad.toml"
-    f.write_text(text)
     with pytest.raises(ScenarioError, match="network.links: 4 -> 2 is not an edge of the graph"):
         supervisor_config(load_any(f), "tcp/127.0.0.1:1", "r", tmp_path, 0, None)
 
 
 def test_plant_mismatch_and_noise_reach_the_plant(tmp_path):
-    text = Path("scenarios/triangle.toml").read_text().replace(
-        "S_factor = 0.25", 'S_factor = 0.25\nplant = { m = 0.8 }\nmeasurement_noise = [0.1, 0.1, 0.01, 0.0, 0.0, 0.0]')
-    f = tmp_path / "mismatch.toml"
-    f.write_text(text)
+    f = scenario_variant(tmp_path, "scenarios/triangle.toml", "S_factor = 0.25",
+                         'S_factor = 0.25\nplant = { m = 0.8 }\nmeasurement_noise = [0.1, 0.1, 0.01, 0.0, 0.0, 0.0]')
     cfg = supervisor_config(load_any(f), "tcp/127.0.0.1:1", "r", tmp_path, 0, None)
     p = cfg.plants[0]
     assert p.plant.params["m"] == 0.8 and p.plant.T == 0.01
