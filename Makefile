@@ -26,6 +26,12 @@ bench: $(STAMP)
 	.venv/bin/dnmpc bench solver --json > benchmarks/results/solver.json
 	.venv/bin/dnmpc bench agent --json > benchmarks/results/agent.json
 	.venv/bin/dnmpc design scenarios/oscillator.toml --json > benchmarks/results/design_oscillator.json
+	.venv/bin/dnmpc up scenarios/triangle.toml --clock lockstep --seed 1 --out runs/bench-triangle-lockstep
+	cp runs/bench-triangle-lockstep/summary.json benchmarks/results/run_triangle_lockstep.json
+	.venv/bin/dnmpc up scenarios/v5.toml --clock lockstep --seed 2 --out runs/bench-v5-lockstep
+	cp runs/bench-v5-lockstep/summary.json benchmarks/results/run_v5_lockstep.json
+	.venv/bin/dnmpc up scenarios/triangle.toml --clock wall --seed 1 --out runs/bench-triangle-wall
+	cp runs/bench-triangle-wall/summary.json benchmarks/results/run_triangle_wall.json
 
 clean:
 	rm -rf .venv build *.egg-info

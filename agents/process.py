@@ -52,6 +52,7 @@ class AgentConfig:
     slot: np.ndarray  # own formation position relative to the leader
     reference: WaypointPath
     u_cruise: np.ndarray  # trim input of the cruise speed: the terminal law's u_ref
+    K: np.ndarray | None  # terminal gain on the goal error in the goal's heading frame; None: 0 (D11, D17)
     collision: CollisionSpec
     codec: str
     delta_bar: float  # packets older than this are ignored [5.23]
@@ -74,7 +75,8 @@ def _trajectory(plan: Plan, offset: float) -> Trajectory:
 class Agent:
     def __init__(self, cfg: AgentConfig):
         self.cfg = cfg
-        pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S,
+        pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S, K=cfg.K,
+                        heading_frame=cfg.K is not None,
                         collision=cfg.collision, constrained_states=cfg.constrained_states)
         self.controller = Controller(OcpSolver(pb))
         self.codec = codec_from_spec(cfg.codec)

@@ -2,8 +2,11 @@
 
 The AUV's thrust is forward only and its terminal speed is 12/mu1 = 80, so a
 bare way-point goal makes it dash past; the reference instead moves at the
-cruise speed (METHOD.md 13) and the fleet follows it. Its fleet coordinates
-are (x, y, theta, v cos theta, v sin theta, 0), theta the segment heading.
+cruise speed (METHOD.md 13) and the fleet follows it. A sharp corner asks
+for an instant change of heading no vehicle can follow, so each corner is
+rounded by a circular arc of ``turn_radius`` tangent to both segments
+(decisions D17; 0 keeps the corners sharp). Fleet coordinates are
+(x, y, theta, v cos theta, v sin theta, thetadot).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import numpy as np
 
 
 class WaypointPath:
-    def __init__(self, waypoints, speed: float, t0: float = 0.0):
+    def __init__(self, waypoints, speed: float, t0: float = 0.0, turn_radius: float = 0.0):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 2 or len(wp) < 2:
             raise ValueError(f"waypoints: expected at least two (x, y) rows, got shape {wp.shape}")
@@ -22,28 +25,62 @@ class WaypointPath:
             raise ValueError("waypoints: consecutive way-points must differ")
         if not speed > 0:
             raise ValueError(f"speed: must be positive, got {speed}")
+        if not turn_radius >= 0:
+            raise ValueError(f"turn_radius: must be >= 0, got {turn_radius}")
         self.waypoints = wp
         self.speed = float(speed)
         self.t0 = float(t0)
-        self._cum = np.concatenate([[0.0], np.cumsum(lengths)])
-        self._heading = np.arctan2(seg[:, 1], seg[:, 0])
-        self.duration = self._cum[-1] / self.speed
-
-    def segment(self, t) -> np.ndarray:
-        s = np.clip(self.speed * (np.asarray(t, dtype=float) - self.t0), 0.0, self._cum[-1])
-        return np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._heading) - 1)
+        heading = np.arctan2(seg[:, 1], seg[:, 0])
+        turn = np.angle(np.exp(1j * np.diff(heading)))  # signed heading change at each inner way-point
+        cut = turn_radius * np.tan(np.abs(turn) / 2)  # tangent length of each fillet
+        room = np.concatenate([[0.0], cut]) + np.concatenate([cut, [0.0]])
+        if np.any(room > lengths + 1e-9):
+            k = int(np.argmax(room - lengths))
+            raise ValueError(f"turn_radius: {turn_radius} does not fit segment {k} ({lengths[k]:.3g} long)")
+        # Pieces in arc length: lines (start point, heading) and arcs (centre, start heading, signed rate).
+        self._pieces: list[tuple[str, float, float, np.ndarray, float, float]] = []
+        s = 0.0
+        start = wp[0]
+        for k, th in enumerate(heading):
+            end_cut = cut[k] if k < len(cut) else 0.0
+            line = lengths[k] - (cut[k - 1] if k > 0 else 0.0) - end_cut
+            self._pieces.append(("line", s, line, start, th, 0.0))
+            s += line
+            if k < len(cut) and turn[k] != 0 and turn_radius > 0:
+                corner_in = start + line * np.array([np.cos(th), np.sin(th)])
+                side = np.sign(turn[k])  # +1: left turn
+                centre = corner_in + side * turn_radius * np.array([-np.sin(th), np.cos(th)])
+                arc = turn_radius * abs(turn[k])
+                self._pieces.append(("arc", s, arc, centre, th, side / turn_radius))
+                s += arc
+                start = wp[k + 1] + cut[k] * np.array([np.cos(heading[k + 1]), np.sin(heading[k + 1])])
+            elif k + 1 < len(wp):
+                start = wp[k + 1]
+        self.length = s
+        self.duration = s / self.speed
 
     def __call__(self, t) -> np.ndarray:
         """Fleet coordinates at times ``t``, shape (len(t), 6); the end point is held at rest."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        s = np.clip(self.speed * (t - self.t0), 0.0, self._cum[-1])
-        k = self.segment(t)
-        th = self._heading[k]
-        along = s - self._cum[k]
-        pos = self.waypoints[k] + along[:, None] * np.column_stack([np.cos(th), np.sin(th)])
-        moving = (self.speed * (t - self.t0) < self._cum[-1]).astype(float)
-        v = self.speed * moving
-        return np.column_stack([pos, th, v * np.cos(th), v * np.sin(th), np.zeros_like(t)])
+        s = np.clip(self.speed * (t - self.t0), 0.0, self.length)
+        starts = np.array([p[1] for p in self._pieces])
+        out = np.empty((len(t), 6))
+        for i, (si, k) in enumerate(zip(s, np.clip(np.searchsorted(starts, s, side="right") - 1, 0, None),
+                                        strict=True)):
+            kind, s0, _, point, th0, curvature = self._pieces[k]
+            ds = si - s0
+            if kind == "line":
+                th = th0
+                pos = point + ds * np.array([np.cos(th), np.sin(th)])
+            else:
+                th = th0 + curvature * ds
+                r = 1.0 / abs(curvature)
+                side = np.sign(curvature)
+                pos = point - side * r * np.array([-np.sin(th), np.cos(th)])
+            moving = self.speed * (t[i] - self.t0) < self.length
+            v = self.speed if moving else 0.0
+            out[i] = (pos[0], pos[1], th, v * np.cos(th), v * np.sin(th), v * curvature)
+        return out
 
 
 def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.ndarray:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.design.cruise_law import cruise_gain
 from agents.models import build_model
 from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
@@ -35,17 +36,19 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
     neighbours = tuple(sc.receives_from()[agent_id])
     leader = sc.leader
     slots = {b.id: np.asarray(b.slot, dtype=float) for b in sc.agents}
-    S = []
+    S = [sc.cooperation_weight(agent_id)] * len(neighbours)
     align = np.zeros((len(neighbours), nz))
     for k, j in enumerate(neighbours):
-        scale = d.leader_S_scale if agent_id == leader else 1.0
-        S.append(scale * d.S_factor * Q)
         align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
     u_cruise = cruise_input(model, sc.reference.speed)
+    R = np.diag(d.R)
+    # AUV only: its state is the fleet output z, the gain's coordinates (decisions D17)
+    K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.name == "auv" else None
     return AgentConfig(
         id=agent_id, run=run, endpoint=endpoint, model=model, Np=a.Np or d.Np, Nc=a.Nc or d.Nc, Q=Q,
-        R=np.diag(d.R), S=tuple(S), neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
-        reference=WaypointPath(sc.reference.waypoints, sc.reference.speed), u_cruise=u_cruise,
+        R=R, S=tuple(S), K=K, neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
+        reference=WaypointPath(sc.reference.waypoints, sc.reference.speed, turn_radius=sc.reference.turn_radius),
+        u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()),

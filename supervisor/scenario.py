@@ -6,6 +6,7 @@ fleet scenarios extend it with agents, graph, formation and network.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from pathlib import Path
 
@@ -128,6 +129,8 @@ class FleetDefaults(_Strict):
     R: list[float]
     S_factor: float = Field(0.25, ge=0)
     leader_S_scale: float = Field(1.0, ge=0)
+    # The terminal law's LQR weighs inputs by this times R: a gentler gain that rarely saturates (D17)
+    terminal_R_scale: float = Field(300.0, gt=0)
     small_gain_k: float = Field(5000.0, ge=0)  # k_i of [5.91]; the thesis plots k' = 5000 (Fig. 5.16)
     filter_constant: float = Field(0.95, gt=0, lt=1)
 
@@ -156,6 +159,7 @@ class FleetAgent(_Strict):
 class Reference(_Strict):
     waypoints: list[list[float]] = Field(min_length=2)
     speed: float = Field(gt=0)
+    turn_radius: float = Field(0.0, ge=0)  # corners rounded by arcs of this radius; 0: sharp (decisions D17)
 
 
 class Graph(_Strict):
@@ -249,6 +253,13 @@ class FleetScenario(_Strict):
         """The delay threshold Delta_bar: given, or R_min / v_max [5.23]."""
         return self.network.threshold or self.r_min / self.network.v_max
 
+    def cooperation_weight(self, agent_id: int) -> np.ndarray:
+        """S^ij of agent i for every neighbour j: S_factor Q, scaled by leader_S_scale for the leader
+        (S^1j = 0.2 S^ij in Example 5.6.2)."""
+        d = self.defaults
+        scale = d.leader_S_scale if agent_id == self.leader else 1.0
+        return scale * d.S_factor * np.diag(d.Q)
+
     def receives_from(self) -> dict[int, list[int]]:
         """G^i: the agents i receives from, by id (no self loops)."""
         ids = {a.id for a in self.agents}
@@ -275,14 +286,17 @@ class FleetScenario(_Strict):
 
 
 def load_any(path: str | Path) -> Scenario | FleetScenario:
-    """Load a single-system or a fleet scenario (a fleet file has [[agents]])."""
+    """Load a single-system or a fleet scenario (a fleet file has [[agents]]): TOML, or the same
+    structure as JSON (what `dnmpc sweep` writes for each grid cell)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})") from None
     model = FleetScenario if "agents" in data else Scenario
     try:
         return model.model_validate(data)

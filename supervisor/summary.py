@@ -50,7 +50,7 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
         spec = next(a for a in scenario.agents if a.id == i)
         T, Np = spec.T or d.T, spec.Np or d.Np
         L_gw = information_lipschitz(T)
-        lam_S = float(np.linalg.eigvalsh(d.S_factor * Q).max())
+        lam_S = float(np.linalg.eigvalsh(scenario.cooperation_weight(i)).max())
         c = GainConstants(k=d.small_gain_k, L_gw=L_gw, L_qw=lam_S * L_gw**2 * w_max, Np=Np)
         lam_min = float(np.linalg.eigvalsh(Q).min())
         held = {j: (np.array(sorted(costs.get(j, {}))), np.array([costs[j][t] for t in sorted(costs.get(j, {}))]))
@@ -73,13 +73,14 @@ def _small_gain(events, scenario) -> dict:
     margins = small_gain_margins(events, scenario)
     leader = scenario.leader
     if not margins:
-        return {"min_margin": None, "holds": None, "leader_min_margin": None}
+        return {"min_margin": None, "holds": None, "leader_min_margin": None, "leader_holds": None}
     all_m = np.concatenate([m for m in margins.values() if len(m)]) if any(len(m) for m in margins.values()) else []
     lead = margins.get(leader, np.array([]))
     return {"min_margin": float(np.min(all_m)) if len(all_m) else None,
             "holds": bool(len(all_m) and np.min(all_m) > 0),  # strictly, at every instant [5.62]
             "fraction_holding": float(np.mean(np.asarray(all_m) > 0)) if len(all_m) else None,
             "leader_min_margin": float(lead.min()) if len(lead) else None,
+            "leader_holds": bool(len(lead) and lead.min() > 0),  # what Example 5.6.2 expects
             "leader_fraction_holding": float(np.mean(lead > 0)) if len(lead) else None,
             "k": scenario.defaults.small_gain_k}
 

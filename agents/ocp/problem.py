@@ -80,7 +80,8 @@ class OcpProblem:
 
     Cost [5.10] in the quadratic form [5.95] over l = 0..Np-1 plus the terminal
     weight Qf on z_Np; inputs u_0..u_{Nc-1} are decisions and u_l = u_ref +
-    K (z_l - g_l) for Nc <= l < Np, saturated to U [3.14]. ``S`` holds one
+    K (z_l - g_l) for Nc <= l < Np, saturated to U [3.14], the error taken in
+    the goal's heading frame when ``heading_frame`` is set. ``S`` holds one
     cooperation weight S^ij per neighbour slot.
     """
 
@@ -92,6 +93,7 @@ class OcpProblem:
     Qf: np.ndarray | None = None
     S: tuple[np.ndarray, ...] = ()
     K: np.ndarray | None = None
+    heading_frame: bool = False  # K acts on the goal error in the goal's heading frame (decisions D17)
     terminal_level: float | None = None  # a of X_f = {e : e' Qf e <= a}, l = Nc..Np [5.16]
     collision: CollisionSpec | None = None
     constrained_states: tuple[int, ...] | None = None  # rows of x with box constraints; None: all
@@ -116,6 +118,9 @@ class OcpProblem:
         for j, s in enumerate(self.S):
             _psd(f"S[{j}]", s)
         set_(self, "K", _matrix("K", np.zeros((m.m, nz)) if self.K is None else self.K, (m.m, nz)))
+        if self.heading_frame and nz != 6:
+            raise ValueError(f"heading_frame: needs the six fleet coordinates (x, y, theta, xdot, ydot, thetadot), "
+                             f"the model has nz = {nz}")
         if self.terminal_level is not None and not self.terminal_level > 0:
             raise ValueError(f"terminal_level: must be positive, got {self.terminal_level}")
         rows = tuple(range(m.n)) if self.constrained_states is None else tuple(self.constrained_states)

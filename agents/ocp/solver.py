@@ -74,8 +74,16 @@ class OcpSolver:
         # J = |r|^2 with r the stacked weighted residuals of [5.95].
         LQ, LR, LQf = (ca.DM(_sqrtm(a)) for a in (pb.Q, pb.R, pb.Qf))
         LS = [ca.DM(_sqrtm(s)) for s in pb.S]
-        K = ca.DM(pb.K)
         ulo, uhi = ca.DM(mdl.u_lower), ca.DM(mdl.u_upper)
+        zs_, gs_, us_ = ca.SX.sym("z", nz), ca.SX.sym("g", nz), ca.SX.sym("u_ref", m)
+        e = zs_ - gs_
+        if pb.heading_frame:  # fleet coordinates (x, y, theta, xdot, ydot, thetadot): rotate by -theta_g
+            c, s = ca.cos(gs_[2]), ca.sin(gs_[2])
+            e = ca.vertcat(c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2],
+                           c * e[3] + s * e[4], -s * e[3] + c * e[4], e[5:])
+        # u = sat(u_ref + K (z - g)) [3.14]; the controller's terminal-law fallback uses it too
+        self.terminal_law = ca.Function("terminal_law", [zs_, gs_, us_],
+                                        [ca.fmin(ca.fmax(us_ + ca.DM(pb.K) @ e, ulo), uhi)])
         x = x0
         xs, zs, us, res = [x0], [], [], []
         for k in range(Np):
@@ -83,7 +91,7 @@ class OcpSolver:
                 u = U[:, k]
             else:  # terminal law about the goal [3.14], saturated to U
                 z_pre = mdl.output(x, us[-1])
-                u = ca.fmin(ca.fmax(u_ref + K @ (z_pre - goal[:, k]), ulo), uhi)
+                u = self.terminal_law(z_pre, goal[:, k], u_ref)
             z = mdl.output(x, u)
             res += [LQ @ (z - goal[:, k]), LR @ u]
             for j in range(M):

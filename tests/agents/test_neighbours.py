@@ -48,6 +48,26 @@ def test_waypoint_reference_moves_at_cruise_speed():
         WaypointPath([[0, 0]], 1.0)
 
 
+def test_rounded_corner_is_an_arc_of_the_turn_radius():
+    r, v = 5.0, 2.0
+    path = WaypointPath([[0, 0], [10, 0], [10, 10]], speed=v, turn_radius=r)
+    assert path.length == pytest.approx(2 * (10 - r) + r * np.pi / 2, abs=1e-12)  # tangent length r tan 45
+    t = np.linspace(0, path.duration, 4001)
+    z = path(t)
+    np.testing.assert_allclose(z[-1, :2], [10, 10], atol=1e-9)
+    on_arc = (t * v > 10 - r + 1e-6) & (t * v < 10 - r + r * np.pi / 2 - 1e-6)
+    # the arc: centre (5, 5), radius r, turn rate v / r; heading continuous and tangent to the motion
+    np.testing.assert_allclose(np.hypot(z[on_arc, 0] - 5, z[on_arc, 1] - 5), r, atol=1e-9)
+    np.testing.assert_allclose(z[on_arc, 5], v / r)
+    assert np.all(z[~on_arc, 5] == 0)
+    assert np.max(np.abs(np.diff(z[:, 2]))) <= v / r * (t[1] - t[0]) + 1e-12
+    step = np.diff(z[:, :2], axis=0)
+    np.testing.assert_allclose(np.linalg.norm(step, axis=1), v * (t[1] - t[0]), rtol=1e-4)
+    np.testing.assert_allclose(np.hypot(z[:-1, 3], z[:-1, 4]), v)
+    with pytest.raises(ValueError, match="turn_radius"):
+        WaypointPath([[0, 0], [10, 0], [10, 10]], speed=v, turn_radius=11.0)  # tangents longer than the legs
+
+
 def test_unwrap_heading_nearest_to_current():
     g = np.zeros((3, 6))
     g[:, 2] = [np.pi - 0.1, -np.pi + 0.1, -np.pi + 0.3]  # crosses the +-pi seam
