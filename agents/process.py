@@ -8,7 +8,7 @@ latest plan and the leader's (directly or relayed, hop count kept), solve
 the OCP, publish the compressed plan stamped with local time (relaying the
 leader's), then the control. A bad packet is counted and
 dropped, never fatal. Without a measurement for ``silence_s`` the agent
-stops and says so (the supervisor is gone).
+falls back to a safe stop (thrust off) and says so, until measurements return.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import WaypointPath, unwrap_heading
 from bus.codecs import Trajectory, codec_by_id, codec_from_spec
 from bus.keys import RunKeys
-from bus.messages import Control, MessageError, decode_measurement, encode_control
+from bus.messages import SUPERVISOR_LOST, Control, MessageError, decode_measurement, encode_control
 from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
 from bus.session import Inbox, connector, open_session, publisher
 
@@ -187,14 +187,23 @@ def main(cfg: AgentConfig) -> int:
         control_pub = publisher(session, keys.control(cfg.id))
         token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
-        code = 0
+        safe = np.clip(np.zeros(cfg.model.m), cfg.model.u_lower, cfg.model.u_upper)
+        silent, last_step = False, 0
         while True:
             item = measurements.get(timeout=cfg.silence_s)
             if item is None:
-                log.error("agent %d: no measurement for %.0f s: supervisor lost, stopping (thrust off)",
-                          cfg.id, cfg.silence_s)
-                code = 3
-                break
+                if not silent:  # once per silence; the supervisor applies it if it comes back
+                    log.error("agent %d: no measurement for %.0f s: supervisor lost; safe stop (thrust off) "
+                              "until it returns", cfg.id, cfg.silence_s)
+                    agent.counts["supervisor_timeouts"] += 1
+                    control_pub.put(encode_control(Control(step=last_step, u=tuple(safe), source=SUPERVISOR_LOST,
+                                                           solve_ms=0.0, cost=float("nan"),
+                                                           offset_estimate=agent.offset)))
+                silent = True
+                continue
+            if silent:
+                log.info("agent %d: measurements again: resuming", cfg.id)
+                silent = False
             newer = measurements.drain()
             if newer:  # wall clock, fallen behind: answer the newest measurement only
                 agent.counts["skipped_measurements"] += len(newer)
@@ -207,6 +216,7 @@ def main(cfg: AgentConfig) -> int:
                 continue
             if m.stop:
                 break
+            last_step = m.step
             # The beacon in the measurement and our clock's reading at its arrival give the
             # offset; lockstep delivers it without delay, so the estimate is exact there.
             agent.offset = m.local_time - m.t_ref
@@ -227,4 +237,4 @@ def main(cfg: AgentConfig) -> int:
             control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
         token.undeclare()
     log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())
-    return code
+    return 0

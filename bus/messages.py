@@ -25,6 +25,10 @@ import msgpack
 VERSION = 1
 
 
+# The source of a control an agent sends unasked: its safe stop when the supervisor fell silent.
+SUPERVISOR_LOST = "supervisor_lost"
+
+
 class MessageError(ValueError):
     pass
 

@@ -51,12 +51,13 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
-        constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()),
+        constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
     )
 
 
 def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
-                      duration: float | None, clock: str = "lockstep", rtf: float = 1.0) -> SupervisorConfig:
+                      duration: float | None, clock: str = "lockstep", rtf: float = 1.0,
+                      through_router: bool = False) -> SupervisorConfig:
     plants = []
     for a in sc.agents:
         model = fleet_model(sc, a)
@@ -103,4 +104,5 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
-                            record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf)
+                            record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf,
+                            through_router=through_router, faults=tuple(sc.faults))

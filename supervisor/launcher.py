@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import re
 import signal
 import subprocess
@@ -65,84 +66,185 @@ class _Bar:
             self.progress.stop()
 
 
-def _pump(proc: subprocess.Popen, prefix: str, bar: _Bar) -> None:
-    for line in proc.stdout:
-        bar.show(prefix, line)
+_FAULT = re.compile(r"fault (kill|restart) agent (\d+) at t ([\d.]+) s")  # run.FAULT_FORMAT
+_SUPERVISOR_KILLED = "fault: killing the supervisor"
+_AGENT_SAFE_STOP = re.compile(r"agent (\d+): no measurement for .* safe stop")
+_AT_T = re.compile(r"at t ([\d.]+) s")  # the simulated time of a supervisor's fault line
 
 
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
+class _Fleet:
+    """The run's processes: the current one per role and id, every one ever started, and what the
+    fault schedule asked for (pumped from the supervisor's output, done by the main loop)."""
+
+    def __init__(self, roles: dict[tuple[str, int], list[str]], bar: _Bar):
+        self.roles, self.bar = roles, bar
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.current: dict[tuple[str, int], subprocess.Popen] = {}
+        self.started: list[tuple[str, int, subprocess.Popen]] = []
+        self.threads: list[threading.Thread] = []
+        self.requests: queue.Queue = queue.Queue()
+        self.killed: set[int] = set()  # pids killed by the schedule: not failures
+        self.actions: list[dict] = []  # what the launcher did, with pids
+        self.safe_stops: list[dict] = []  # agents that said the supervisor fell silent
+        self.supervisor_killed = False
+        self.last_t = 0.0  # the latest simulated time the supervisor reported
+        for key in roles:
+            self.start(key)
+
+    def start(self, key: tuple[str, int]) -> subprocess.Popen:
+        role, i = key
+        p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             env=self.env)
+        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
+        t = threading.Thread(target=self._pump, args=(p, prefix, role), daemon=True)
+        t.start()
+        self.current[key] = p
+        self.started.append((role, i, p))
+        self.threads.append(t)
+        return p
+
+    def _pump(self, proc: subprocess.Popen, prefix: str, role: str) -> None:
+        for line in proc.stdout:
+            self.bar.show(prefix, line)
+            if role == "supervisor":
+                progress = parse_progress(line)
+                if progress is not None or (m := _AT_T.search(line)):
+                    self.last_t = progress["t"] if progress is not None else float(m.group(1))
+                if m := _FAULT.search(line):
+                    self.requests.put((m.group(1), int(m.group(2)), float(m.group(3))))
+                elif _SUPERVISOR_KILLED in line:
+                    self.supervisor_killed = True
+            elif m := _AGENT_SAFE_STOP.search(line):
+                self.safe_stops.append({"t": self.last_t, "action": "agent_safe_stop", "id": int(m.group(1))})
+
+    def act(self) -> None:
+        """Carry out the supervisor's fault requests: SIGKILL an agent, or start it again."""
+        while not self.requests.empty():
+            what, i, t = self.requests.get()
+            key = ("agent", i)
+            if what == "kill":
+                p = self.current[key]
+                self.killed.add(p.pid)
+                p.send_signal(signal.SIGKILL)
+                p.wait()
+                sys.stderr.write(f"dnmpc up: fault: killed agent {i} (pid {p.pid}) at t {t:.2f} s\n")
+                self.actions.append({"action": "kill_agent", "id": i, "pid": p.pid})
+            else:
+                p = self.start(key)
+                sys.stderr.write(f"dnmpc up: fault: restarted agent {i} (pid {p.pid}) at t {t:.2f} s\n")
+                self.actions.append({"action": "restart_agent", "id": i, "pid": p.pid})
+
+    def failed_agent(self) -> tuple[int, int] | None:
+        for (role, i), p in self.current.items():
+            if role == "agent" and p.poll() is not None and p.pid not in self.killed:
+                return i, p.returncode
+        return None
+
+    def stop(self) -> None:
+        procs = [p for p in self.current.values() if p.poll() is None]
+        for p in procs:
             p.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + GRACE_S
-    for p in procs:
-        try:
-            p.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+        deadline = time.monotonic() + GRACE_S
+        for p in procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for t in self.threads:
+            t.join(timeout=2)
+
+    def processes(self) -> list[dict]:
+        return [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode} for r, i, p in self.started]
+
+    def merged_faults(self, faults: list[dict]) -> list[dict]:
+        """The supervisor's fault records with the pids the launcher killed and started, and the
+        agents' safe stops."""
+        done = {k: [a for a in self.actions if a["action"] == k] for k in ("kill_agent", "restart_agent")}
+        out = []
+        for f in faults:
+            f = dict(f)
+            mine = done.get(f["action"])
+            match = next((a for a in mine or [] if a["id"] == f.get("id")), None)
+            if match is not None:
+                mine.remove(match)
+                f["pid"] = match["pid"]
+            out.append(f)
+        return sorted(out + self.safe_stops, key=lambda f: f["t"])
 
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0) -> int:
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
                "--seed", str(seed), "--clock", clock, "--rtf", str(rtf)] + (
                    ["--duration", str(duration)] if duration is not None else [])
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    roles = [("supervisor", 0, sup_cmd)] + [
-        ("agent", i, [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run])
-        for i in agent_ids]
-    procs, threads = [], []
+    roles = {("supervisor", 0): sup_cmd} | {
+        ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run]
+        for i in agent_ids}
     bar = _Bar()
-    for role, i, cmd in roles:
-        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
-        t = threading.Thread(target=_pump, args=(p, prefix, bar), daemon=True)
-        t.start()
-        procs.append(p)
-        threads.append(t)
-    sup = procs[0]
+    fleet = _Fleet(roles, bar)
+    sup = fleet.current[("supervisor", 0)]
     code = 0
     try:
         while sup.poll() is None:
-            dead = [(r, i, p.returncode) for (r, i, _), p in zip(roles[1:], procs[1:], strict=True)
-                    if p.poll() is not None]
+            fleet.act()
+            dead = fleet.failed_agent()
             if dead:
-                r, i, rc = dead[0]
-                sys.stderr.write(f"dnmpc up: {r} {i} exited with code {rc}; stopping the run\n")
+                i, rc = dead
+                sys.stderr.write(f"dnmpc up: agent {i} exited with code {rc}; stopping the run\n")
                 code = 1
                 break
-            time.sleep(0.1)
-        if sup.returncode not in (None, 0):
+            time.sleep(0.02)
+        if fleet.supervisor_killed:  # scheduled: give the agents their timeout to fall back and say so
+            sup.wait()
+            sys.stderr.write(f"dnmpc up: fault: supervisor killed (pid {sup.pid}); the agents time out in "
+                             f"{supervisor_timeout:.0f} s\n")
+            time.sleep(supervisor_timeout + 2.0)
+        elif sup.returncode not in (None, 0):
             code = 1
-        if code == 0:
-            for p in procs[1:]:  # agents stop on the supervisor's stop message
-                try:
-                    p.wait(timeout=GRACE_S)
-                except subprocess.TimeoutExpired:
-                    pass
+        if code == 0 and not fleet.supervisor_killed:
+            for (role, _), p in fleet.current.items():  # agents stop on the supervisor's stop message
+                if role == "agent":
+                    try:
+                        p.wait(timeout=GRACE_S)
+                    except subprocess.TimeoutExpired:
+                        pass
     except KeyboardInterrupt:
         sys.stderr.write("dnmpc up: interrupted, stopping every process\n")
         code = 130
     finally:
-        _stop(procs)
-        for t in threads:
-            t.join(timeout=2)
+        fleet.stop()
         bar.stop()
-    if code == 0 and any(p.returncode != 0 for p in procs):
+    if code == 0 and not fleet.supervisor_killed and any(
+            p.returncode != 0 and p.pid not in fleet.killed for p in fleet.current.values()):
         code = 1
-    summary_path = out / "summary.json"
-    if summary_path.exists():
-        summary = json.loads(summary_path.read_text())
-        summary["processes"] = [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode}
-                                for (r, i, _), p in zip(roles, procs, strict=True)]
-        summary_path.write_text(json.dumps(summary, indent=1) + "\n")
+    _finish_summary(out, fleet, name, seed, clock)
     if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened
         try:
             write_report(out)
         except ValueError as exc:
             sys.stderr.write(f"dnmpc up: no report: {exc}\n")
     return code
+
+
+def _finish_summary(out: Path, fleet: _Fleet, name: str, seed: int, clock: str) -> None:
+    """Add every process (restarted ones too) and the launcher's side of the faults to summary.json;
+    without one (the supervisor was killed), write what is known, marked incomplete."""
+    path = out / "summary.json"
+    if path.exists():
+        summary = json.loads(path.read_text())
+    else:
+        if not (out / "events.jsonl").exists():
+            return
+        from supervisor.recorder import read_events
+
+        events = read_events(out / "events.jsonl")
+        summary = {"scenario": name, "seed": seed, "clock": clock, "complete": False,
+                   "sim_time_s": max((e["t"] for e in events if "t" in e), default=0.0),
+                   "faults": [{k: v for k, v in e.items() if k != "ev"} for e in events if e["ev"] == "fault"]}
+    summary["faults"] = fleet.merged_faults(summary.get("faults", []))
+    summary["processes"] = fleet.processes()
+    path.write_text(json.dumps(summary, indent=1) + "\n")

@@ -21,6 +21,7 @@ import heapq
 import logging
 import math
 import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from bus.keys import RunKeys
-from bus.messages import Measurement, MessageError, decode_control, encode_measurement
+from bus.messages import SUPERVISOR_LOST, Measurement, MessageError, decode_control, encode_measurement
 from bus.packet import PacketError, decode_packet
-from bus.session import Inbox, listener, open_session, publisher
+from bus.session import Inbox, connector, listener, open_session, publisher
 from supervisor.network.link_model import Fate, LinkModel
 from supervisor.recorder import Recorder
 
@@ -41,6 +42,10 @@ ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 # The progress line; `dnmpc up` parses it into its progress bar (supervisor/launcher.py).
 PROGRESS_FORMAT = "progress t %.2f / %.2f s  real-time factor %.2f  min separation %.2f  packets lost %d / %d"
+# A scheduled agent fault; `dnmpc up` acts on it (kills or restarts the process) and the
+# supervisor waits, in lockstep, until the agent's liveliness token says it happened.
+FAULT_FORMAT = "fault %s agent %d at t %.2f s"
+FAULT_TIMEOUT_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -86,6 +91,8 @@ class SupervisorConfig:
     record_every: int  # fine steps between recorded states
     clock: str = "lockstep"  # or "wall"
     rtf: float = 1.0  # wall: simulated seconds per wall second
+    through_router: bool = False  # connect to a zenohd router at ``endpoint`` instead of listening there
+    faults: tuple = ()  # scenario Faults, by time
 
 
 def main(cfg: SupervisorConfig) -> dict:
@@ -97,7 +104,8 @@ def main(cfg: SupervisorConfig) -> dict:
     x = {p.id: np.asarray(p.x0, dtype=float) for p in cfg.plants}
     u = {p.id: np.clip(np.zeros(p.u_lower.size), p.u_lower, p.u_upper) for p in cfg.plants}
     spec = {p.id: p for p in cfg.plants}
-    stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0, "rejected": 0}
+    stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0, "rejected": 0,
+             "lost_down": 0}  # lost_down: due while the receiving agent was down
     delays, solve_ms, codec_err, sources, offset_err = [], [], [], [], []
     deadline_misses = 0
     wall = cfg.clock == "wall"
@@ -107,25 +115,87 @@ def main(cfg: SupervisorConfig) -> dict:
     seq = 0
     wall0 = time.perf_counter()
     n_steps = round(cfg.duration / cfg.h)
-    with open_session(listener(cfg.endpoint)) as session:
+    with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
         inbox = Inbox(session, keys.plans(), keys.controls())
         measure = {i: publisher(session, keys.measure(i)) for i in ids}
         deliver = {i: publisher(session, keys.deliver(i)) for i in ids}
         alive = session.liveliness().declare_subscriber(keys.alive_all(), history=True)
-        ready, deadline = set(), time.monotonic() + READY_TIMEOUT_S
-        while len(ready) < len(ids):  # ready handshake: every agent's liveliness token
-            sample = alive.try_recv()
-            if sample is None:
+        present: set[int] = set()  # agents whose liveliness token is up
+
+        def watch() -> None:
+            """Take the liveliness changes that have arrived."""
+            while (sample := alive.try_recv()) is not None:
+                if "/alive/agent/" in str(sample.key_expr):
+                    i = keys.parse_id(str(sample.key_expr))
+                    (present.add if str(sample.kind) == "SampleKind.PUT" else present.discard)(i)
+
+        def await_liveliness(want: set[int], up: bool, timeout: float, what: str) -> None:
+            deadline = time.monotonic() + timeout
+            while (want - present) if up else (want & present):
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"supervisor: agents {sorted(set(ids) - ready)} not ready "
-                                       f"within {READY_TIMEOUT_S:.0f} s")
+                    raise RuntimeError(f"supervisor: {what}: agents {sorted(want - present if up else want & present)}"
+                                       f" not {'up' if up else 'gone'} within {timeout:.0f} s")
                 time.sleep(0.01)
-                continue
-            if str(sample.kind) == "SampleKind.PUT" and "/alive/agent/" in str(sample.key_expr):
-                ready.add(keys.parse_id(str(sample.key_expr)))
+                watch()
+
+        await_liveliness(set(ids), True, READY_TIMEOUT_S, "ready handshake")
         log.info("supervisor: %d agents ready, running %.1f s (%s clock)", len(ids), cfg.duration, cfg.clock)
         rec.event("start", ids=ids, pid=os.getpid())
         announced = {i: 0 for i in ids}
+        down: set[int] = set()
+        fault_log: list[dict] = []
+        rejoining: dict[int, dict] = {}  # restarted agents until their first control: their fault record
+        restarting: set[int] = set()  # scheduled restarts not yet up (wall clock)
+        schedule = sorted([(f.t, "kill", f) for f in cfg.faults if f.action == "kill_agent"]
+                          + [(f.restart_at, "restart", f) for f in cfg.faults
+                             if f.action == "kill_agent" and f.restart_at is not None]
+                          + [(f.t, f.action, f) for f in cfg.faults if f.action != "kill_agent"],
+                          key=lambda e: e[0])
+
+        def safe_input(i: int) -> np.ndarray:  # a vehicle without its controller: thrust off (D12)
+            return np.clip(np.zeros(spec[i].u_lower.size), spec[i].u_lower, spec[i].u_upper)
+
+        def take_down(i: int, t: float, record: dict) -> None:
+            down.add(i)
+            u[i] = safe_input(i)
+            announced[i] = 0
+            rejoining.pop(i, None)
+            fault_log.append(record)
+            rec.event("fault", **record)
+
+        def bring_up(i: int, t: float, action: str) -> None:
+            down.discard(i)
+            restarting.discard(i)
+            announced[i] = 0  # it takes only what is delivered from now on
+            record = {"t": t, "action": action, "id": i, "rejoin_s": None}  # rejoin_s: at its first control
+            rejoining[i] = record
+            fault_log.append(record)
+            rec.event("fault", t=t, action=action, id=i)
+
+        def apply_fault(kind: str, f, t: float) -> None:
+            nonlocal run0
+            if kind in ("kill", "restart"):
+                log.info(FAULT_FORMAT, kind, f.id, t)  # `dnmpc up` does it
+                if kind == "kill":
+                    if not wall:
+                        await_liveliness({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
+                    take_down(f.id, t, {"t": t, "action": "kill_agent", "id": f.id})
+                    return
+                restarting.add(f.id)
+                if not wall:  # lockstep: simulated time waits for the new process; wall: up when it is
+                    await_liveliness({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
+                    bring_up(f.id, t, "restart_agent")
+            elif kind == "stall_supervisor":
+                log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
+                fault_log.append({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
+                rec.event("fault", t=t, action="stall_supervisor", seconds=f.seconds)
+                time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
+                run0 += f.seconds  # wall clock: the world paused with it
+            else:
+                log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
+                rec.event("fault", t=t, action="kill_supervisor")
+                rec.close()  # the log up to here survives
+                os.kill(os.getpid(), signal.SIGKILL)
         progress_every = round(PROGRESS_EVERY_S / cfg.h)
         run0 = time.perf_counter()
 
@@ -164,7 +234,17 @@ def main(cfg: SupervisorConfig) -> dict:
                 stats["rejected"] += 1
                 log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
                 return "bad", sender
+            if sender in down:  # the last word of a killed process: its vehicle stays without thrust
+                return "late", sender
             ps = spec[sender]
+            if c.source == SUPERVISOR_LOST:  # unasked: the agent's safe stop on our silence; not an answer
+                u[sender] = np.clip(np.asarray(c.u), ps.u_lower, ps.u_upper)
+                rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=0.0, cost=None,
+                          late=False)
+                return "unasked", sender
+            if sender in rejoining:  # a restarted agent's first control: it has rejoined
+                record = rejoining.pop(sender)
+                record["rejoin_s"] = t - record["t"]
             late = (n - c.step) * cfg.h > ps.T + 1e-9  # past the agent's next sampling instant
             deadline_misses += late
             u[sender] = np.clip(np.asarray(c.u), ps.u_lower, ps.u_upper)
@@ -186,13 +266,26 @@ def main(cfg: SupervisorConfig) -> dict:
                     handle(item, t, n)
             if n and n % progress_every == 0:
                 progress(t)
+            while schedule and schedule[0][0] <= t + 1e-9:
+                _, kind, f = schedule.pop(0)
+                apply_fault(kind, f, t)
+            watch()
+            for i in sorted((set(ids) - present) - down):  # gone without a schedule: down until it returns
+                log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
+                take_down(i, t, {"t": t, "action": "agent_lost", "id": i})
+            for i in sorted(down & present):  # back: restarted (wall clock), or by its container's policy
+                bring_up(i, t, "restart_agent" if i in restarting else "agent_back")
             while pending and pending[0][0] <= t + 1e-12:
                 _, _, dst, data = heapq.heappop(pending)
+                if dst in down:
+                    stats["lost_down"] += 1
+                    continue
                 deliver[dst].put(data)
                 announced[dst] += 1
             due = [i for i in ids if spec[i].sample_step(next_k[i], cfg.h) <= n]
             for i in due:
                 next_k[i] += 1
+            due = [i for i in due if i not in down]
             if due and n < n_steps:
                 waiting = {("plan", i) for i in due} | {("control", i) for i in due}
                 for i in due:
@@ -202,12 +295,20 @@ def main(cfg: SupervisorConfig) -> dict:
                                                                   n_deliveries=0 if wall else announced[i],
                                                                   local_time=spec[i].local_time(t))))
                     announced[i] = 0
+                asked = time.monotonic()
                 while not wall and waiting:  # lockstep: every due agent answers before time moves
-                    item = inbox.get(timeout=ANSWER_TIMEOUT_S)
-                    if item is None:
+                    item = inbox.get(timeout=0.2)
+                    if item is not None:
+                        waiting.discard(handle(item, t, n))
+                        continue
+                    watch()
+                    for i in sorted({i for _, i in waiting} - present):  # died while solving
+                        log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
+                        take_down(i, t, {"t": t, "action": "agent_lost", "id": i})
+                        waiting -= {("plan", i), ("control", i)}
+                    if waiting and time.monotonic() - asked > ANSWER_TIMEOUT_S:
                         raise RuntimeError(f"supervisor: no answer from agents "
                                            f"{sorted({i for _, i in waiting})} at t = {t:.2f} s")
-                    waiting.discard(handle(item, t, n))
             if n % cfg.record_every == 0:
                 rec.event("state", t=t, x={str(i): x[i].tolist() for i in ids})
             pos = [x[i][:2] for i in ids]
@@ -242,4 +343,5 @@ def main(cfg: SupervisorConfig) -> dict:
         "codec_max_error": max(codec_err) if codec_err else None,
         "clock_offset_error_max": float(np.max(np.abs(offset_err))) if offset_err else None,
         "deadline_misses": int(deadline_misses),
+        "faults": fault_log,
     }

@@ -6,12 +6,14 @@ fleet scenarios extend it with agents, graph, formation and network.
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from agents.design.lipschitz import Measure
 
@@ -220,6 +222,19 @@ class Uncertainty(_Strict):
     constraint_margin: float = Field(0.0, ge=0)
 
 
+class Fault(_Strict):
+    """A scheduled failure at simulated time t (the run's network faults are network.partitions and
+    network.links[].down). kill_agent: SIGKILL the agent's process (optionally restarted at
+    restart_at: it rejoins the fleet); stall_supervisor: the supervisor stops answering for
+    ``seconds`` of wall time; kill_supervisor: SIGKILL the supervisor (agents time out)."""
+
+    t: float = Field(ge=0)
+    action: str = Field(pattern="^(kill_agent|stall_supervisor|kill_supervisor)$")
+    id: int | None = None
+    restart_at: float | None = None
+    seconds: float = Field(5.0, gt=0)
+
+
 class FleetScenario(_Strict):
     name: str
     seed: int = 0
@@ -232,6 +247,9 @@ class FleetScenario(_Strict):
     graph: Graph = Field(default_factory=Graph)
     network: Network
     uncertainty: Uncertainty = Field(default_factory=Uncertainty)
+    faults: list[Fault] = Field(default_factory=list)
+    # Wall seconds without a measurement before an agent falls back to a safe stop and says so.
+    supervisor_timeout: float = Field(10.0, gt=0)
 
     @field_validator("agents")
     @classmethod
@@ -242,6 +260,25 @@ class FleetScenario(_Strict):
         if sum(a.role == "leader" for a in v) != 1:
             raise ValueError("exactly one agent must have role = 'leader'")
         return v
+
+    @model_validator(mode="after")
+    def _faults(self):
+        ids = {a.id for a in self.agents}
+        for k, f in enumerate(self.faults):
+            where = f"faults.{k}"
+            if f.action == "kill_agent":
+                if f.id not in ids:
+                    raise ValueError(f"{where}.id: kill_agent needs an agent id (ids {sorted(ids)}), got {f.id}")
+                if f.restart_at is not None and not f.restart_at > f.t:
+                    raise ValueError(f"{where}.restart_at: must come after t = {f.t}, got {f.restart_at}")
+            elif f.id is not None or f.restart_at is not None:
+                raise ValueError(f"{where}: {f.action} takes no id or restart_at")
+        spans = sorted((f.t, f.restart_at if f.restart_at is not None else math.inf, f.id)
+                       for f in self.faults if f.action == "kill_agent")
+        for (t0, t1, i), (u0, _, j) in itertools.combinations(spans, 2):
+            if i == j and u0 < t1:
+                raise ValueError(f"faults: agent {i} is killed at {u0} while still down since {t0}")
+        return self
 
     @property
     def leader(self) -> int:
@@ -297,14 +334,22 @@ def load_any(path: str | Path) -> Scenario | FleetScenario:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})") from None
+    return validate(data, str(path))
+
+
+def validate(data: dict, where: str) -> Scenario | FleetScenario:
+    """A scenario document (a fleet one has [[agents]]) validated; the first fault is one line
+    naming its field, prefixed by ``where``."""
     model = FleetScenario if "agents" in data else Scenario
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         e = exc.errors()[0]
         field = ".".join(str(p) for p in e["loc"])
+        if not field:  # a whole-scenario check (the fault schedule): its message names the field
+            raise ScenarioError(f"{where}: {e['msg'].removeprefix('Value error, ')}") from None
         value = f" (got {e['input']!r})" if "input" in e and not isinstance(e["input"], dict) else ""
-        raise ScenarioError(f"{path}: {field}: {e['msg']}{value}") from None
+        raise ScenarioError(f"{where}: {field}: {e['msg']}{value}") from None
 
 
 def fleet_design_inputs(sc: FleetScenario, agent_id: int):

@@ -85,6 +85,21 @@ def _small_gain(events, scenario) -> dict:
             "k": scenario.defaults.small_gain_k}
 
 
+def faults(events: list[dict], scenario, core_faults: list[dict]) -> list[dict]:
+    """Process faults as the supervisor saw them, and the scenario's network faults with the packets
+    they cost (lost_link within each interval), by time."""
+    lost = [e for e in events if e["ev"] == "packet" and e["fate"] == "lost_link"]
+    out = list(core_faults)
+    for p in scenario.network.partitions:
+        out.append({"t": p.start, "action": "partition", "end": p.end, "groups": p.groups,
+                    "lost_link": sum(p.start <= e["t"] < p.end for e in lost)})
+    for ln in scenario.network.links:
+        for a, b in ln.down:
+            out.append({"t": a, "action": "link_down", "end": b, "from": ln.src, "to": ln.dst,
+                        "lost_link": sum(a <= e["t"] < b and (e["src"], e["dst"]) == (ln.src, ln.dst) for e in lost)})
+    return sorted(out, key=lambda f: f["t"])
+
+
 def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
     events = read_events(out / "events.jsonl")
     slots = {a.id: np.asarray(a.slot, dtype=float) for a in scenario.agents}
@@ -107,6 +122,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
                             "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
         "compression": {"codec": codec.spec, "ratio": ratio, "max_error": core["codec_max_error"]},
         "small_gain": _small_gain(events, scenario),
+        "faults": faults(events, scenario, core["faults"]),
         "processes": processes,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

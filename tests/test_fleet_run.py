@@ -169,3 +169,66 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path):
     assert 87 <= s["solves"] <= 90
     assert isinstance(s["deadline_misses"], int) and 0 <= s["deadline_misses"] <= s["solves"]
     assert s["collisions"] == 0
+
+
+FAULTS = """
+[[faults]]
+t = 3.0
+action = "kill_agent"
+id = 3
+restart_at = 6.0
+
+[[faults]]
+t = 8.0
+action = "stall_supervisor"
+seconds = 3.0
+"""
+
+
+def test_scheduled_kill_restart_and_supervisor_stall(tmp_path):
+    """Agent 3 is SIGKILLed at 3 s and started again at 6 s; the supervisor stalls at 8 s for longer
+    than the agents' timeout. The fleet stays apart, the summary records it all."""
+    scenario = scenario_variant(tmp_path, "scenarios/triangle.toml", "[uncertainty]",
+                                FAULTS + "\n[uncertainty]")
+    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nn:8"', 'codec = "nn:8"\nsupervisor_timeout = 1.5',
+                                name="faults.toml")
+    r = up(str(scenario), tmp_path / "run", 10.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    events = read_events(tmp_path / "run" / "events.jsonl")
+    kill = next(f for f in s["faults"] if f["action"] == "kill_agent")
+    restart = next(f for f in s["faults"] if f["action"] == "restart_agent")
+    threes = [p for p in s["processes"] if p["role"] == "agent" and p["id"] == 3]
+    assert [p["pid"] for p in threes] == [kill["pid"], restart["pid"]] and kill["pid"] != restart["pid"]
+    assert threes[0]["exit_code"] == -signal.SIGKILL and threes[1]["exit_code"] == 0
+    assert (kill["t"], restart["t"]) == pytest.approx((3.0, 6.0))
+    assert 0 < restart["rejoin_s"] <= 2 * 0.1  # within two of its sampling times
+    t3 = [e["t"] for e in events if e["ev"] == "control" and e["id"] == 3]
+    assert not [t for t in t3 if 3.0 < t < 6.0] and min(t for t in t3 if t > 6.0) <= 6.0 + 2 * 0.1
+    # without its controller the vehicle has no thrust: its speed decays by drag, v e^(-mu1 t / m)
+    states = {round(e["t"], 2): e["x"] for e in events if e["ev"] == "state"}
+    v = {t: float(np.hypot(*states[t]["3"][3:5])) for t in (3.0, 6.0)}
+    assert v[6.0] == pytest.approx(v[3.0] * np.exp(-0.15 / 0.75 * 3.0), rel=0.02)
+    assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
+    assert s["packets"]["lost_down"] > 0  # deliveries due to agent 3 while it was down
+    stall = next(f for f in s["faults"] if f["action"] == "stall_supervisor")
+    assert stall["t"] == pytest.approx(8.0) and stall["seconds"] == 3.0
+    said = {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"}
+    assert said == {1, 2, 3}  # every agent fell back and said so
+    assert s["sim_time_s"] == pytest.approx(10.0) and s["solver_failures"] <= 0.01 * s["solves"]
+
+
+def test_killed_supervisor_leaves_an_incomplete_summary_and_agents_fall_back(tmp_path):
+    scenario = scenario_variant(tmp_path, "scenarios/triangle.toml", "[uncertainty]",
+                                '[[faults]]\nt = 2.0\naction = "kill_supervisor"\n\n[uncertainty]')
+    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nn:8"', 'codec = "cheb:8"\nsupervisor_timeout = 1.0',
+                                name="killed.toml")
+    r = up(str(scenario), tmp_path / "run", 5.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["complete"] is False and s["sim_time_s"] == pytest.approx(2.0)
+    sup = next(p for p in s["processes"] if p["role"] == "supervisor")
+    assert sup["exit_code"] == -signal.SIGKILL
+    assert {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"} == {1, 2, 3}
+    events = read_events(tmp_path / "run" / "events.jsonl")  # the log up to the kill survives
+    assert max(e["t"] for e in events if e["ev"] == "state") == pytest.approx(2.0, abs=0.1)
