@@ -192,6 +192,7 @@ def _logging() -> None:
 def supervisor_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
     listen: str = typer.Option("tcp/127.0.0.1:7447", "--listen", help="Zenoh endpoint the agents connect to."),
+    connect: str = typer.Option("", "--connect", help="Connect to a Zenoh router here instead of listening."),
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
     out: str = typer.Option("runs/last", "--out", help="Run directory."),
     seed: int = typer.Option(-1, "--seed", help="Seed of delays and noise (default: the scenario's)."),
@@ -210,7 +211,7 @@ def supervisor_cmd(
     _logging()
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
-    cfg = supervisor_config(sc, listen, run, Path(out), seed, duration, str(clock), rtf)
+    cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
     core = sup_run.main(cfg)
     s = write_summary(Path(out), sc, seed, str(clock), core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     print(f"run {sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s, min separation "
@@ -252,12 +253,78 @@ def up_cmd(
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf)
+    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
+              sc.supervisor_timeout)
     summary = folder / "summary.json"
     if summary.exists():
         print(summary.read_text())
     if code:
         raise typer.Exit(code)
+
+
+@app.command("sweep")
+def sweep_cmd(
+    scenario: str = typer.Argument(None, help="Fleet scenario TOML file (not with --collect)."),
+    param: list[str] = typer.Option([], "--param", help="KEY=V1,V2,...: a scenario field and its values "
+                                    "(dotted path, e.g. network.delay.high=0.5,1,2); repeat for a grid."),
+    seeds: int = typer.Option(3, "--seeds", min=1, help="Seeds per grid point: 1..N."),
+    jobs: int = typer.Option(0, "--jobs", min=0, help="Runs at once (default: the number of cores)."),
+    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds of every run."),
+    out: str = typer.Option("", "--out", help="Sweep directory (default runs/sweep-<scenario>)."),
+    cell: int = typer.Option(None, "--cell", min=0, help="Run only this grid cell (a Kubernetes Job's index)."),
+    emit: str = typer.Option("", "--emit", help="k8s: write a Kubernetes Indexed Job for the grid, run nothing."),
+    collect: str = typer.Option("", "--collect", help="A sweep directory: merge its cells into the table."),
+) -> None:
+    """Network-failure experiments: a grid of lockstep `dnmpc up` runs, a table and figures."""
+    import os
+    from pathlib import Path
+
+    from supervisor import sweep as sw
+
+    if collect:
+        rows = sw.collect(Path(collect))
+        print(f"{collect}: {len(rows)} cells, {sum(r['status'] == 'ok' for r in rows)} ok; "
+              f"table.csv, table.parquet, sweep.png", file=sys.stderr)
+        return
+    if scenario is None:
+        raise ExitError("sweep: give a SCENARIO (or --collect DIR)")
+    if not param:
+        raise ExitError("sweep: give at least one --param KEY=V1,V2,...")
+    params = [sw.parse_param(p) for p in param]
+    sc = _fleet(scenario)
+    folder = Path(out) if out else Path("runs") / f"sweep-{sc.name}"
+    if emit:
+        from supervisor.deploy import write_sweep_job
+
+        if emit != "k8s":
+            raise ExitError(f"--emit {emit}: only k8s is supported")
+        print(write_sweep_job(scenario, param, seeds, duration, folder), file=sys.stderr)
+        return
+    rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell)
+    bad = [r for r in rows if r["status"] != "ok"]
+    print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/sweep.png",
+          file=sys.stderr)
+    if bad:
+        raise typer.Exit(1)
+
+
+@app.command("compose")
+def compose_cmd(
+    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    out: str = typer.Option("", "--out", help="Write every deploy file (compose, overrides, k8s/) into this "
+                            "directory; without it, print docker-compose.yml."),
+    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="The supervisor's clock."),
+) -> None:
+    """Deploy files of a scenario: docker compose (plain, router, netem) and Kubernetes manifests."""
+    from pathlib import Path
+
+    from supervisor.deploy import compose_files, write_deploy
+
+    if not out:
+        sys.stdout.write(compose_files(scenario, str(clock))["docker-compose.yml"])
+        return
+    for f in write_deploy(scenario, Path(out), str(clock)):
+        print(f, file=sys.stderr)
 
 
 @app.command("report")

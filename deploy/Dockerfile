@@ -1,0 +1,29 @@
+# The dnmpc image: one image for the supervisor and every agent (`dnmpc supervisor|agent ...`).
+# Build from the checkout's root (docker compose does this for you):
+#   docker build -f deploy/Dockerfile -t dnmpc:0.1.0 --build-arg TORCH_INDEX_URL=<PyTorch's CPU wheel index> .
+# Without TORCH_INDEX_URL pip takes torch 2.13.0 from the default index, a multi-GB CUDA build.
+FROM python:3.11.11-slim-bookworm
+
+ARG TORCH_INDEX_URL=""
+# iproute2: tc/netem for the NET_ADMIN variant (docker-compose.netem.yml)
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends iproute2 \
+    && rm -rf /var/lib/apt/lists/* \
+    && useradd --create-home --uid 10001 dnmpc
+
+WORKDIR /dnmpc
+COPY pyproject.toml constraints.txt README.md ./
+COPY bus bus
+COPY agents agents
+COPY supervisor supervisor
+COPY benchmarks benchmarks
+COPY scenarios scenarios
+COPY deploy/netem-entrypoint.sh deploy/netem-entrypoint.sh
+# Every version pinned: direct dependencies in pyproject.toml, the rest in constraints.txt.
+RUN pip install --no-cache-dir ${TORCH_INDEX_URL:+--extra-index-url "$TORCH_INDEX_URL"} -c constraints.txt . \
+    && mkdir -p /runs && chown dnmpc:dnmpc /runs
+
+USER dnmpc
+ENV PYTHONUNBUFFERED=1
+EXPOSE 7447
+CMD ["dnmpc", "--help"]

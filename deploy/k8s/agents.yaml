@@ -1,0 +1,61 @@
+# Written by `dnmpc compose scenarios/triangle.toml`: regenerate it rather than editing it.
+apiVersion: v1
+kind: Service
+metadata:
+  name: dnmpc-triangle-agents
+spec:
+  clusterIP: None
+  selector:
+    app: dnmpc-triangle
+    role: agent
+---
+apiVersion: apps/v1
+kind: StatefulSet
+metadata:
+  name: dnmpc-triangle-agent
+spec:
+  serviceName: dnmpc-triangle-agents
+  replicas: 3
+  ordinals:
+    start: 1
+  podManagementPolicy: Parallel
+  selector:
+    matchLabels:
+      app: dnmpc-triangle
+      role: agent
+  template:
+    metadata:
+      labels:
+        app: dnmpc-triangle
+        role: agent
+    spec:
+      containers:
+        - name: agent
+          image: "dnmpc:0.1.0"
+          command:
+            - dnmpc
+          args:
+            - agent
+            - /etc/dnmpc/scenario.toml
+            - "--id"
+            - $(AGENT_ID)
+            - "--connect"
+            - "tcp/dnmpc-triangle-supervisor:7447"
+            - "--run"
+            - triangle
+          volumeMounts:
+            - name: scenario
+              mountPath: /etc/dnmpc
+              readOnly: true
+          securityContext:
+            runAsNonRoot: true
+            allowPrivilegeEscalation: false
+          env:
+            - name: AGENT_ID
+              valueFrom:
+                fieldRef:
+                  fieldPath: "metadata.labels['apps.kubernetes.io/pod-index']"
+      volumes:
+        - name: scenario
+          configMap:
+            name: dnmpc-triangle-scenario

@@ -1,0 +1,242 @@
+"""Deploy files of a scenario: docker compose (plain, through a zenohd router, with tc/netem),
+Kubernetes manifests, and the Indexed Job of a sweep.
+
+Every service runs a real `dnmpc` command line; tests parse the files and
+check each one against the CLI. The files assume they live in deploy/ of a
+checkout (build context ``..``); the scenario is mounted at SCENARIO_PATH.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from supervisor.scenario import FleetScenario, ScenarioError, load_any
+
+IMAGE = "dnmpc:0.1.0"
+ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # the eclipse-zenoh version pinned in pyproject.toml
+PORT = 7447
+SCENARIO_PATH = "/etc/dnmpc/scenario.toml"
+HEADER = "# Written by `dnmpc compose {src}`: regenerate it rather than editing it.\n"
+
+
+# -- a small YAML writer (block style; strings quoted unless plainly safe) ---------------------------
+
+_PLAIN = re.compile(r"^[A-Za-z_/$][\w./${}()-]*$")
+_KEYWORDS = {"true", "false", "yes", "no", "on", "off", "null", "y", "n", "~"}
+
+
+def _scalar(v) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return json.dumps(v)
+    s = str(v)
+    return s if _PLAIN.match(s) and s.lower() not in _KEYWORDS else json.dumps(s)
+
+
+def to_yaml(node, indent: int = 0) -> str:
+    pad = " " * indent
+    if isinstance(node, dict):
+        if not node:
+            return pad + "{}\n"
+        out = []
+        for k, v in node.items():
+            if isinstance(v, str) and "\n" in v:  # a file's text (the scenario in a ConfigMap)
+                body = "".join(f"{pad}  {line}\n" if line else "\n" for line in v.rstrip("\n").split("\n"))
+                out.append(f"{pad}{_scalar(k)}: |\n{body}")
+            elif isinstance(v, dict | list) and v:
+                out.append(f"{pad}{_scalar(k)}:\n{to_yaml(v, indent + 2)}")
+            elif isinstance(v, list | dict):
+                out.append(f"{pad}{_scalar(k)}: {'[]' if isinstance(v, list) else '{}'}\n")
+            else:
+                out.append(f"{pad}{_scalar(k)}: {_scalar(v)}\n")
+        return "".join(out)
+    if isinstance(node, list):
+        out = []
+        for v in node:
+            text = to_yaml(v, indent + 2) if isinstance(v, dict | list) and v else f"{pad}  {_scalar(v)}\n"
+            out.append(f"{pad}- {text[indent + 2:]}")
+        return "".join(out)
+    return pad + _scalar(node) + "\n"
+
+
+def _flow(cmd: list) -> str:
+    return "[" + ", ".join(_scalar(c) for c in cmd) + "]"
+
+
+def _fleet(path: str) -> FleetScenario:
+    sc = load_any(path)
+    if not isinstance(sc, FleetScenario):
+        raise ScenarioError(f"{path}: a single-system scenario; deploy files are for fleet scenarios")
+    return sc
+
+
+def _rel(path: str) -> str:
+    """The scenario's path as seen from deploy/ (one level below the checkout's root)."""
+    p = Path(path)
+    return str(p) if p.is_absolute() else str(Path("..") / p)
+
+
+def supervisor_command(sc: FleetScenario, endpoint_flag: str, endpoint: str, clock: str) -> list[str]:
+    return ["dnmpc", "supervisor", SCENARIO_PATH, endpoint_flag, endpoint, "--run", sc.name,
+            "--out", f"/runs/{sc.name}", "--clock", clock]
+
+
+def agent_command(sc: FleetScenario, agent_id: int | str, endpoint: str) -> list[str]:
+    return ["dnmpc", "agent", SCENARIO_PATH, "--id", str(agent_id), "--connect", endpoint, "--run", sc.name]
+
+
+# -- docker compose --------------------------------------------------------------------------------
+
+def compose_files(path: str, clock: str = "lockstep") -> dict[str, str]:
+    """docker-compose.yml and its two overrides (router, netem) for the scenario at ``path``."""
+    sc = _fleet(path)
+    src = path
+    mount = f"{_rel(path)}:{SCENARIO_PATH}:ro"
+    base = {"name": f"dnmpc-{sc.name}", "services": {}}
+    base["services"]["supervisor"] = {
+        "image": IMAGE, "build": {"context": "..", "dockerfile": "deploy/Dockerfile"},
+        "command": supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock),
+        "volumes": [mount, "../runs:/runs"],
+        "restart": "no",  # a new supervisor is a new run
+    }
+    for a in sc.agents:
+        base["services"][f"agent-{a.id}"] = {
+            "image": IMAGE, "command": agent_command(sc, a.id, f"tcp/supervisor:{PORT}"), "volumes": [mount],
+            "depends_on": ["supervisor"],
+            "restart": "on-failure",  # a restarted agent rejoins at its next sampling instant
+        }
+    router = {"services": {"zenohd": {"image": ZENOH_IMAGE, "command": ["-c", "/etc/zenoh/router.json5"],
+                                      "volumes": ["./zenoh:/etc/zenoh:ro"], "ports": [f"{PORT}:{PORT}"],
+                                      "restart": "unless-stopped"}}}
+    router["services"]["supervisor"] = {
+        "command": supervisor_command(sc, "--connect", f"tcp/zenohd:{PORT}", clock), "depends_on": ["zenohd"]}
+    for a in sc.agents:
+        router["services"][f"agent-{a.id}"] = {"command": agent_command(sc, a.id, f"tcp/zenohd:{PORT}"),
+                                               "depends_on": ["zenohd", "supervisor"]}
+    netem = {"services": {f"agent-{a.id}": {
+        "cap_add": ["NET_ADMIN"], "user": "root",  # tc needs root; the entrypoint drops to dnmpc after it
+        "entrypoint": ["/dnmpc/deploy/netem-entrypoint.sh"],
+        "environment": {"NETEM": "delay 100ms 50ms distribution normal loss 1%"}} for a in sc.agents}}
+    head = HEADER.format(src=src)
+    return {
+        "docker-compose.yml": head + "# docker compose -f deploy/docker-compose.yml up --build\n" + _compose(base),
+        "docker-compose.router.yml": head + "# Through a zenohd router: docker compose -f deploy/docker-compose.yml "
+                                            "-f deploy/docker-compose.router.yml up\n" + _compose(router),
+        "docker-compose.netem.yml": head + "# Kernel-level delay and loss by tc/netem inside each agent's container "
+                                           "(NETEM: netem arguments):\n# docker compose -f deploy/docker-compose.yml "
+                                           "-f deploy/docker-compose.netem.yml up\n" + _compose(netem),
+    }
+
+
+def _compose(doc: dict) -> str:
+    """Compose YAML with each command on one line (flow style), the rest block style."""
+    text = to_yaml(doc)
+    for svc in doc["services"].values():
+        for field in ("command", "entrypoint"):
+            if field in svc:
+                block = "".join(f"      - {_scalar(c)}\n" for c in svc[field])
+                text = text.replace(f"    {field}:\n{block}", f"    {field}: {_flow(svc[field])}\n", 1)
+    return text
+
+
+# -- Kubernetes ------------------------------------------------------------------------------------
+
+def _configmap(sc: FleetScenario, path: str) -> dict:
+    return {"apiVersion": "v1", "kind": "ConfigMap", "metadata": {"name": f"dnmpc-{sc.name}-scenario"},
+            "data": {"scenario.toml": Path(path).read_text()}}
+
+
+def _container(name: str, cmd: list[str], extra: dict | None = None) -> dict:
+    c = {"name": name, "image": IMAGE, "command": cmd[:1], "args": cmd[1:],
+         "volumeMounts": [{"name": "scenario", "mountPath": str(Path(SCENARIO_PATH).parent), "readOnly": True}],
+         "securityContext": {"runAsNonRoot": True, "allowPrivilegeEscalation": False}}
+    c.update(extra or {})
+    return c
+
+
+def k8s_files(path: str, clock: str = "lockstep") -> dict[str, str]:
+    """ConfigMap, supervisor Deployment and Service, agents StatefulSet (ordinal = agent id)."""
+    sc = _fleet(path)
+    ids = sorted(a.id for a in sc.agents)
+    if ids != list(range(ids[0], ids[0] + len(ids))):
+        raise ScenarioError(f"{path}: agents: ids {ids} are not consecutive; a StatefulSet's ordinals are")
+    name = f"dnmpc-{sc.name}"
+    scenario_volume = [{"name": "scenario", "configMap": {"name": f"{name}-scenario"}}]
+    sup_labels = {"app": name, "role": "supervisor"}
+    sup = _container("supervisor", supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock),
+                     {"ports": [{"containerPort": PORT, "name": "zenoh"}]})
+    sup["volumeMounts"].append({"name": "runs", "mountPath": "/runs"})
+    deployment = {"apiVersion": "apps/v1", "kind": "Deployment", "metadata": {"name": f"{name}-supervisor"},
+                  "spec": {"replicas": 1, "selector": {"matchLabels": sup_labels},
+                           "template": {"metadata": {"labels": sup_labels},
+                                        "spec": {"containers": [sup],
+                                                 "volumes": scenario_volume + [{"name": "runs", "emptyDir": {}}]}}}}
+    service = {"apiVersion": "v1", "kind": "Service", "metadata": {"name": f"{name}-supervisor"},
+               "spec": {"selector": sup_labels, "ports": [{"name": "zenoh", "port": PORT, "targetPort": PORT}]}}
+    agent_labels = {"app": name, "role": "agent"}
+    agent = _container("agent", agent_command(sc, "$(AGENT_ID)", f"tcp/{name}-supervisor:{PORT}"), {"env": [
+        {"name": "AGENT_ID",  # the pod's ordinal, which starts at the first agent id
+         "valueFrom": {"fieldRef": {"fieldPath": "metadata.labels['apps.kubernetes.io/pod-index']"}}}]})
+    headless = {"apiVersion": "v1", "kind": "Service", "metadata": {"name": f"{name}-agents"},
+                "spec": {"clusterIP": "None", "selector": agent_labels}}
+    stateful = {"apiVersion": "apps/v1", "kind": "StatefulSet", "metadata": {"name": f"{name}-agent"},
+                "spec": {"serviceName": f"{name}-agents", "replicas": len(ids), "ordinals": {"start": ids[0]},
+                         "podManagementPolicy": "Parallel", "selector": {"matchLabels": agent_labels},
+                         "template": {"metadata": {"labels": agent_labels},
+                                      "spec": {"containers": [agent], "volumes": scenario_volume}}}}
+    head = HEADER.format(src=path)
+    return {
+        "k8s/configmap.yaml": head + to_yaml(_configmap(sc, path)),
+        "k8s/supervisor.yaml": head + to_yaml(deployment) + "---\n" + to_yaml(service),
+        "k8s/agents.yaml": head + to_yaml(headless) + "---\n" + to_yaml(stateful),
+    }
+
+
+def write_deploy(path: str, out: Path, clock: str = "lockstep") -> list[Path]:
+    files = {**compose_files(path, clock), **k8s_files(path, clock)}
+    written = []
+    for rel, text in files.items():
+        f = out / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+        written.append(f)
+    return written
+
+
+# -- sweeps on a cluster ---------------------------------------------------------------------------
+
+def write_sweep_job(path: str, params: list[str], seeds: int, duration: float | None, folder: Path,
+                    parallelism: int = 4) -> Path:
+    """A Kubernetes Indexed Job running one sweep cell per pod index, results on a shared volume
+    (a ReadWriteMany claim ``dnmpc-results``); `dnmpc sweep --collect` merges them afterwards."""
+    from supervisor.sweep import cells, parse_param
+
+    sc = _fleet(path)
+    n = len(cells([parse_param(p) for p in params], list(range(1, seeds + 1))))
+    name = f"dnmpc-sweep-{sc.name}"
+    args = ["sweep", SCENARIO_PATH, *[a for p in params for a in ("--param", p)], "--seeds", str(seeds),
+            "--cell", "$(JOB_COMPLETION_INDEX)", "--jobs", "1", "--out", f"/results/{folder.name}"]
+    if duration is not None:
+        args += ["--duration", str(duration)]
+    container = _container("cell", ["dnmpc", *args], {"env": [{"name": "JOB_COMPLETION_INDEX", "valueFrom": {
+        "fieldRef": {"fieldPath": "metadata.annotations['batch.kubernetes.io/job-completion-index']"}}}]})
+    container["volumeMounts"].append({"name": "results", "mountPath": "/results"})
+    cm = _configmap(sc, path)
+    cm["metadata"]["name"] = f"{name}-scenario"
+    job = {"apiVersion": "batch/v1", "kind": "Job", "metadata": {"name": name},
+           "spec": {"completionMode": "Indexed", "completions": n, "parallelism": min(parallelism, n),
+                    "backoffLimitPerIndex": 1,
+                    "template": {"spec": {"restartPolicy": "Never", "containers": [container], "volumes": [
+                        {"name": "scenario", "configMap": {"name": f"{name}-scenario"}},
+                        {"name": "results", "persistentVolumeClaim": {"claimName": "dnmpc-results"}}]}}}}
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / "k8s-sweep.yaml"
+    out.write_text(f"# Written by `dnmpc sweep {path} ... --emit k8s`: {n} cells, one per pod index.\n"
+                   f"# kubectl apply -f {out.name}; then `dnmpc sweep --collect` on the results volume.\n"
+                   + to_yaml(cm) + "---\n" + to_yaml(job))
+    return out
