@@ -38,7 +38,11 @@ def _scalar(v) -> str:
     return s if _PLAIN.match(s) and s.lower() not in _KEYWORDS else json.dumps(s)
 
 
-def to_yaml(node, indent: int = 0) -> str:
+FLOW_KEYS = ("command", "entrypoint")  # compose command lines read best on one line
+
+
+def to_yaml(node, indent: int = 0, flow: tuple[str, ...] = ()) -> str:
+    """Block-style YAML; lists of scalars under the keys in ``flow`` on one line."""
     pad = " " * indent
     if isinstance(node, dict):
         if not node:
@@ -48,8 +52,10 @@ def to_yaml(node, indent: int = 0) -> str:
             if isinstance(v, str) and "\n" in v:  # a file's text (the scenario in a ConfigMap)
                 body = "".join(f"{pad}  {line}\n" if line else "\n" for line in v.rstrip("\n").split("\n"))
                 out.append(f"{pad}{_scalar(k)}: |\n{body}")
+            elif k in flow and isinstance(v, list) and all(not isinstance(c, dict | list) for c in v):
+                out.append(f"{pad}{_scalar(k)}: [{', '.join(_scalar(c) for c in v)}]\n")
             elif isinstance(v, dict | list) and v:
-                out.append(f"{pad}{_scalar(k)}:\n{to_yaml(v, indent + 2)}")
+                out.append(f"{pad}{_scalar(k)}:\n{to_yaml(v, indent + 2, flow)}")
             elif isinstance(v, list | dict):
                 out.append(f"{pad}{_scalar(k)}: {'[]' if isinstance(v, list) else '{}'}\n")
             else:
@@ -58,14 +64,10 @@ def to_yaml(node, indent: int = 0) -> str:
     if isinstance(node, list):
         out = []
         for v in node:
-            text = to_yaml(v, indent + 2) if isinstance(v, dict | list) and v else f"{pad}  {_scalar(v)}\n"
+            text = to_yaml(v, indent + 2, flow) if isinstance(v, dict | list) and v else f"{pad}  {_scalar(v)}\n"
             out.append(f"{pad}- {text[indent + 2:]}")
         return "".join(out)
     return pad + _scalar(node) + "\n"
-
-
-def _flow(cmd: list) -> str:
-    return "[" + ", ".join(_scalar(c) for c in cmd) + "]"
 
 
 def _fleet(path: str) -> FleetScenario:
@@ -123,25 +125,17 @@ def compose_files(path: str, clock: str = "lockstep") -> dict[str, str]:
         "entrypoint": ["/dnmpc/deploy/netem-entrypoint.sh"],
         "environment": {"NETEM": "delay 100ms 50ms distribution normal loss 1%"}} for a in sc.agents}}
     head = HEADER.format(src=src)
-    return {
-        "docker-compose.yml": head + "# docker compose -f deploy/docker-compose.yml up --build\n" + _compose(base),
-        "docker-compose.router.yml": head + "# Through a zenohd router: docker compose -f deploy/docker-compose.yml "
-                                            "-f deploy/docker-compose.router.yml up\n" + _compose(router),
-        "docker-compose.netem.yml": head + "# Kernel-level delay and loss by tc/netem inside each agent's container "
-                                           "(NETEM: netem arguments):\n# docker compose -f deploy/docker-compose.yml "
-                                           "-f deploy/docker-compose.netem.yml up\n" + _compose(netem),
+    usage = {
+        "docker-compose.yml": "# docker compose -f deploy/docker-compose.yml up --build\n",
+        "docker-compose.router.yml": "# Through a zenohd router: docker compose -f deploy/docker-compose.yml "
+                                     "-f deploy/docker-compose.router.yml up\n",
+        "docker-compose.netem.yml": "# Kernel-level delay and loss by tc/netem inside each agent's container "
+                                    "(NETEM: netem arguments):\n# docker compose -f deploy/docker-compose.yml "
+                                    "-f deploy/docker-compose.netem.yml up\n",
     }
-
-
-def _compose(doc: dict) -> str:
-    """Compose YAML with each command on one line (flow style), the rest block style."""
-    text = to_yaml(doc)
-    for svc in doc["services"].values():
-        for field in ("command", "entrypoint"):
-            if field in svc:
-                block = "".join(f"      - {_scalar(c)}\n" for c in svc[field])
-                text = text.replace(f"    {field}:\n{block}", f"    {field}: {_flow(svc[field])}\n", 1)
-    return text
+    docs = {"docker-compose.yml": base, "docker-compose.router.yml": router, "docker-compose.netem.yml": netem}
+    return {name: head + usage[name] + to_yaml(doc, flow=FLOW_KEYS) for name, doc in docs.items()
+    }
 
 
 # -- Kubernetes ------------------------------------------------------------------------------------
