@@ -1,7 +1,8 @@
 """One agent as an OS process (Algorithm 7, online part), lockstep with the supervisor.
 
 Every measurement (one per own sampling instant, on the agent's own clock):
-estimate the clock offset from the beacon it carries, take the deliveries
+estimate the clock offset (lockstep: from the measurement, which is the
+beacon; wall clock: from the supervisor's beacons, bus/clock.py), take the deliveries
 it announces, decode them, convert their stamps (sender local time) to
 reference time with the offset each packet carries, keep each neighbour's
 latest plan and the leader's (directly or relayed, hop count kept), solve
@@ -16,6 +17,7 @@ from __future__ import annotations
 import logging
 import os
 import resource
+import time
 from collections import Counter
 from dataclasses import dataclass
 
@@ -26,9 +28,10 @@ from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import WaypointPath, unwrap_heading
+from bus.clock import LocalClock, OffsetEstimator
 from bus.codecs import Trajectory, codec_by_id, codec_from_spec
 from bus.keys import RunKeys
-from bus.messages import SUPERVISOR_LOST, Control, MessageError, decode_measurement, encode_control
+from bus.messages import SUPERVISOR_LOST, Control, MessageError, decode_beacon, decode_measurement, encode_control
 from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
 from bus.session import Inbox, connector, open_session, publisher
 
@@ -59,6 +62,7 @@ class AgentConfig:
     constraint_margin: float = 0.0  # rho_x of the online OCP at every step (decisions D15)
     constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
     silence_s: float = 30.0
+    clock: LocalClock = LocalClock()  # this agent's own clock (offset, drift from reference time)
 
 
 @dataclass
@@ -185,6 +189,23 @@ def main(cfg: AgentConfig) -> int:
         deliveries = Inbox(session, keys.deliver(cfg.id))
         plan_pub = publisher(session, keys.plan(cfg.id))
         control_pub = publisher(session, keys.control(cfg.id))
+        estimator = OffsetEstimator()
+        wall: dict[str, float] = {}  # epoch and rtf of the beacons (wall clock only)
+
+        def read_clock() -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
+            return cfg.clock.at((time.time() - wall["epoch"]) * wall["rtf"])
+
+        def on_beacon(sample) -> None:  # read on arrival: the estimate is late by the beacon's transit only
+            try:
+                b = decode_beacon(sample.payload.to_bytes())
+            except MessageError as exc:
+                agent.counts["bad_beacons"] += 1
+                log.warning("agent %d: beacon rejected: %s", cfg.id, exc)
+                return
+            wall.update(epoch=b.epoch, rtf=b.rtf)
+            estimator.add(read_clock(), b.t_ref)
+
+        beacons = session.declare_subscriber(keys.clock(), on_beacon)
         token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
         safe = np.clip(np.zeros(cfg.model.m), cfg.model.u_lower, cfg.model.u_upper)
@@ -217,10 +238,12 @@ def main(cfg: AgentConfig) -> int:
             if m.stop:
                 break
             last_step = m.step
-            # The beacon in the measurement and our clock's reading at its arrival give the
-            # offset; lockstep delivers it without delay, so the estimate is exact there.
-            agent.offset = m.local_time - m.t_ref
-            now = m.local_time - agent.offset  # our clock, on the reference time scale
+            if wall and estimator.estimate is not None:  # our clock, less the offset the beacons give
+                agent.offset = estimator.estimate
+                now = read_clock() - agent.offset
+            else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
+                agent.offset = cfg.clock.at(m.t_ref) - m.t_ref
+                now = m.t_ref
             for _ in range(m.n_deliveries):  # lockstep: what is due is announced
                 d = deliveries.get(timeout=cfg.silence_s)
                 if d is None:
@@ -235,6 +258,7 @@ def main(cfg: AgentConfig) -> int:
                          cfg.id, process_age_s(), peak_rss_mb())
             plan_pub.put(packet)
             control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+        beacons.undeclare()
         token.undeclare()
     log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())
     return 0

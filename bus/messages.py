@@ -1,9 +1,8 @@
 """Control-plane messages between the supervisor and agents (msgpack, versioned, checked).
 
     Measurement  supervisor -> agent i, at each of i's sampling instants:
-                 [version, "m", step, t_ref, x, n_deliveries, stop, local_time]
-                 t_ref is the reference clock's beacon; local_time what i's own clock
-                 reads at that instant
+                 [version, "m", step, t_ref, x, n_deliveries, stop]
+                 t_ref: the reference time of the instant (lockstep: the agent's beacon)
                  n_deliveries: how many plan deliveries were published to i since the
                  previous measurement, so the agent knows what is due before it solves
                  (lockstep: deliveries are released by simulated time).
@@ -11,6 +10,10 @@
                  offset_estimate]
                  codec_error: the largest position error of the plan just sent, as decoded;
                  offset_estimate: i's estimate of its clock offset (local - reference)
+    Beacon       supervisor -> every agent, wall clock only, every 0.1 s of reference time:
+                 [version, "b", seq, t_ref, epoch, rtf]: t_ref the reference time at sending; reference
+                 time is rtf (wall seconds since epoch), which agents' emulated clocks run on
+                 (bus/clock.py)
 
 Decoding raises only MessageError, naming the field at fault.
 """
@@ -22,7 +25,7 @@ from dataclasses import dataclass
 
 import msgpack
 
-VERSION = 1
+VERSION = 2  # 2: the measurement no longer carries the agent's clock; beacons
 
 
 # The source of a control an agent sends unasked: its safe stop when the supervisor fell silent.
@@ -40,7 +43,14 @@ class Measurement:
     x: tuple[float, ...]
     n_deliveries: int
     stop: bool = False
-    local_time: float = 0.0
+
+
+@dataclass(frozen=True)
+class Beacon:
+    seq: int
+    t_ref: float
+    epoch: float  # wall clock (Unix time) at reference time 0
+    rtf: float  # reference seconds per wall second
 
 
 @dataclass(frozen=True)
@@ -66,8 +76,11 @@ def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
 
 
 def encode_measurement(m: Measurement) -> bytes:
-    return msgpack.packb([VERSION, "m", m.step, float(m.t_ref), [float(v) for v in m.x], m.n_deliveries, m.stop,
-                          float(m.local_time)])
+    return msgpack.packb([VERSION, "m", m.step, float(m.t_ref), [float(v) for v in m.x], m.n_deliveries, m.stop])
+
+
+def encode_beacon(b: Beacon) -> bytes:
+    return msgpack.packb([VERSION, "b", b.seq, float(b.t_ref), float(b.epoch), float(b.rtf)])
 
 
 def encode_control(c: Control) -> bytes:
@@ -75,7 +88,7 @@ def encode_control(c: Control) -> bytes:
                           float(c.cost), float(c.codec_error), float(c.offset_estimate)])
 
 
-def _body(data: bytes, kind: str, size: int) -> list:
+def _body(data: bytes, kind: str, size: int, counter: str = "step") -> list:
     try:
         body = msgpack.unpackb(data, raw=False)
     except Exception as exc:
@@ -87,20 +100,27 @@ def _body(data: bytes, kind: str, size: int) -> list:
     if body[1] != kind:
         raise MessageError(f"kind: expected {kind!r}, got {body[1]!r}")
     if not isinstance(body[2], int) or isinstance(body[2], bool) or body[2] < 0:
-        raise MessageError(f"step: expected a non-negative integer, got {body[2]!r}")
+        raise MessageError(f"{counter}: expected a non-negative integer, got {body[2]!r}")
     return body
 
 
 def decode_measurement(data: bytes) -> Measurement:
-    _, _, step, t_ref, x, n, stop, local_time = _body(data, "m", 8)
+    _, _, step, t_ref, x, n, stop = _body(data, "m", 7)
     if not isinstance(t_ref, float) or not math.isfinite(t_ref):
         raise MessageError(f"t_ref: expected a finite number, got {t_ref!r}")
     if not isinstance(n, int) or n < 0:
         raise MessageError(f"n_deliveries: expected a non-negative integer, got {n!r}")
-    if not isinstance(local_time, float) or not math.isfinite(local_time):
-        raise MessageError(f"local_time: expected a finite number, got {local_time!r}")
-    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop),
-                       local_time=local_time)
+    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop))
+
+
+def decode_beacon(data: bytes) -> Beacon:
+    _, _, seq, t_ref, epoch, rtf = _body(data, "b", 6, counter="seq")
+    for name, v in (("t_ref", t_ref), ("epoch", epoch), ("rtf", rtf)):
+        if not isinstance(v, float) or not math.isfinite(v):
+            raise MessageError(f"{name}: expected a finite number, got {v!r}")
+    if not rtf > 0:
+        raise MessageError(f"rtf: expected a positive number, got {rtf!r}")
+    return Beacon(seq=seq, t_ref=t_ref, epoch=epoch, rtf=rtf)
 
 
 def decode_control(data: bytes) -> Control:

@@ -12,6 +12,7 @@ from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
 from agents.process import AgentConfig
 from agents.reference import WaypointPath
+from bus.clock import LocalClock
 from supervisor.network.link_model import Burst, LinkModel
 from supervisor.run import PlantSpec, SupervisorConfig
 from supervisor.scenario import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
@@ -52,6 +53,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
+        clock=LocalClock(a.clock.offset, a.clock.drift),
     )
 
 
@@ -76,7 +78,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, noise=noise,
                                 x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
                                 u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ()),
-                                clock_offset=a.clock.offset, clock_drift=a.clock.drift))
+                                clock=LocalClock(a.clock.offset, a.clock.drift)))
     receivers: dict[int, list[int]] = {a.id: [] for a in sc.agents}
     for dst, srcs in sc.receives_from().items():
         for src in srcs:

@@ -28,8 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
+from bus.clock import LocalClock
 from bus.keys import RunKeys
-from bus.messages import SUPERVISOR_LOST, Measurement, MessageError, decode_control, encode_measurement
+from bus.messages import (
+    SUPERVISOR_LOST,
+    Beacon,
+    Measurement,
+    MessageError,
+    decode_control,
+    encode_beacon,
+    encode_measurement,
+)
 from bus.packet import PacketError, decode_packet
 from bus.session import Inbox, connector, listener, open_session, publisher
 from supervisor.network.link_model import Fate, LinkModel
@@ -40,6 +49,7 @@ log = logging.getLogger("dnmpc.supervisor")
 READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
+BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
 # The progress line; `dnmpc up` parses it into its progress bar (supervisor/launcher.py).
 PROGRESS_FORMAT = "progress t %.2f / %.2f s  real-time factor %.2f  min separation %.2f  packets lost %d / %d"
 # A scheduled agent fault; `dnmpc up` acts on it (kills or restarts the process) and the
@@ -60,19 +70,15 @@ class PlantSpec:
     u_lower: np.ndarray
     u_upper: np.ndarray
     constrained: tuple[int, ...]
-    clock_offset: float = 0.0  # local = (1 + drift) reference + offset
-    clock_drift: float = 0.0
-
-    def local_time(self, t: float) -> float:
-        return (1.0 + self.clock_drift) * t + self.clock_offset
+    clock: LocalClock = LocalClock()
 
     def sample_step(self, k: int, h: float) -> int:
         """The plant step nearest the reference time at which this agent's clock reads k T."""
-        return round((k * self.T - self.clock_offset) / (1.0 + self.clock_drift) / h)
+        return round(self.clock.reference(k * self.T) / h)
 
     def first_sample(self) -> int:
         """The first k whose instant is not before the run's start."""
-        return math.ceil(self.clock_offset / self.T - 1e-9)
+        return math.ceil(self.clock.offset / self.T - 1e-9)
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,7 @@ def main(cfg: SupervisorConfig) -> dict:
         inbox = Inbox(session, keys.plans(), keys.controls())
         measure = {i: publisher(session, keys.measure(i)) for i in ids}
         deliver = {i: publisher(session, keys.deliver(i)) for i in ids}
+        beacon = publisher(session, keys.clock())
         alive = session.liveliness().declare_subscriber(keys.alive_all(), history=True)
         present: set[int] = set()  # agents whose liveliness token is up
 
@@ -173,7 +180,7 @@ def main(cfg: SupervisorConfig) -> dict:
             rec.event("fault", t=t, action=action, id=i)
 
         def apply_fault(kind: str, f, t: float) -> None:
-            nonlocal run0
+            nonlocal run0, epoch
             if kind in ("kill", "restart"):
                 log.info(FAULT_FORMAT, kind, f.id, t)  # `dnmpc up` does it
                 if kind == "kill":
@@ -190,7 +197,8 @@ def main(cfg: SupervisorConfig) -> dict:
                 fault_log.append({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
                 rec.event("fault", t=t, action="stall_supervisor", seconds=f.seconds)
                 time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
-                run0 += f.seconds  # wall clock: the world paused with it
+                run0 += f.seconds  # wall clock: the world paused with it, the agents' clocks too
+                epoch += f.seconds
             else:
                 log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
                 rec.event("fault", t=t, action="kill_supervisor")
@@ -198,6 +206,8 @@ def main(cfg: SupervisorConfig) -> dict:
                 os.kill(os.getpid(), signal.SIGKILL)
         progress_every = round(PROGRESS_EVERY_S / cfg.h)
         run0 = time.perf_counter()
+        epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
+        beacon_every = round(BEACON_EVERY_S / cfg.h)
 
         def progress(t: float) -> None:
             lost = stats["lost_threshold"] + stats["lost_random"] + stats["lost_link"]
@@ -251,7 +261,7 @@ def main(cfg: SupervisorConfig) -> dict:
             solve_ms.append(c.solve_ms)
             codec_err.append(c.codec_error)
             sources.append(c.source)
-            offset_err.append(c.offset_estimate - (ps.local_time(c.step * cfg.h) - c.step * cfg.h))
+            offset_err.append(c.offset_estimate - (ps.clock.at(c.step * cfg.h) - c.step * cfg.h))
             rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
             return "control", sender
@@ -266,6 +276,8 @@ def main(cfg: SupervisorConfig) -> dict:
                     handle(item, t, n)
             if n and n % progress_every == 0:
                 progress(t)
+            if wall and n % beacon_every == 0:  # lockstep needs none: each measurement is its agent's beacon
+                beacon.put(encode_beacon(Beacon(seq=n // beacon_every, t_ref=t, epoch=epoch, rtf=cfg.rtf)))
             while schedule and schedule[0][0] <= t + 1e-9:
                 _, kind, f = schedule.pop(0)
                 apply_fault(kind, f, t)
@@ -292,8 +304,7 @@ def main(cfg: SupervisorConfig) -> dict:
                     # wall: nothing is announced; the agent takes whatever has arrived
                     y = x[i] + rng.normal(0.0, 1.0, x[i].size) * spec[i].noise  # noisy measurement
                     measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(y),
-                                                                  n_deliveries=0 if wall else announced[i],
-                                                                  local_time=spec[i].local_time(t))))
+                                                                  n_deliveries=0 if wall else announced[i])))
                     announced[i] = 0
                 asked = time.monotonic()
                 while not wall and waiting:  # lockstep: every due agent answers before time moves

@@ -169,6 +169,11 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path):
     assert 87 <= s["solves"] <= 90
     assert isinstance(s["deadline_misses"], int) and 0 <= s["deadline_misses"] <= s["solves"]
     assert s["collisions"] == 0
+    # Each agent reads its own clock and estimates its offset from beacons that take time to arrive
+    # (loopback, plus waiting for the agent's thread while it solves; times rtf on the reference
+    # scale): never exact, and within a fifth of a sampling time (0.9 ms measured at rtf 1 alone,
+    # 6.5 ms at rtf 2 under the test suite's load).
+    assert 0 < s["clock_sync"]["offset_error_max"] < 0.2 * 0.1
 
 
 FAULTS = """
