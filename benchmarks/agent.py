@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-CODECS = ("nn:8", "cheb:8")
+CODECS = ("nn:8", "nnlm:8", "cheb:8")
 DURATION_S = 3.0
 _FIRST = re.compile(r"agent (\d+) first solve ([\d.]+) s after process start, peak RSS (\d+) MB")
 _DONE = re.compile(r"agent (\d+) done: .*, peak RSS (\d+) MB")

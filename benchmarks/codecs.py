@@ -15,11 +15,13 @@ import numpy as np
 
 from benchmarks.trajectories import SOURCE, auv_plans
 from bus.codecs import codec_from_spec
-from bus.codecs.nn import NNCodec
+from bus.codecs.nn import NNCodec, NNLMCodec
 from bus.packet import Packet, Plan, encode_packet
 
-SPECS = ("raw64", "raw32", "f16", "cheb:5", "cheb:6", "cheb:7", "cheb:8", "nn:6", "nn:8", "nn:10")
+SPECS = ("raw64", "raw32", "f16", "cheb:5", "cheb:6", "cheb:7", "cheb:8", "nn:6", "nn:8", "nn:10", "nnlm:6", "nnlm:8",
+         "nnlm:10")
 NN_ITERATION_SETTINGS = (0, 20)  # besides the default: the accuracy each budget buys
+NNLM_ITERATION_SETTINGS = (4, 8)
 PLANS = 100
 HORIZONS = (20, 40)
 
@@ -62,6 +64,7 @@ def run(count: int = PLANS, horizons=HORIZONS) -> dict:
         plans = auv_plans(count, np_)
         codecs = [(codec_from_spec(s), "default") for s in SPECS]
         codecs += [(NNCodec(8, iterations=k), f"iterations={k}") for k in NN_ITERATION_SETTINGS]
+        codecs += [(NNLMCodec(8, iterations=k), f"iterations={k}") for k in NNLM_ITERATION_SETTINGS]
         for codec, setting in codecs:
             print(f"bench codecs: np={np_} {codec.spec} {setting}", file=sys.stderr)
             rows.append(measure(codec, plans, setting))

@@ -13,11 +13,11 @@ from __future__ import annotations
 from bus.codecs.base import Codec, CodecError, Trajectory
 from bus.codecs.chebyshev import ChebCodec
 from bus.codecs.f16 import F16Codec
-from bus.codecs.nn import NNCodec
+from bus.codecs.nn import NNCodec, NNLMCodec
 from bus.codecs.raw import Raw32Codec, Raw64Codec
 
 _CODECS: dict[str, type[Codec]] = {
-    c.name: c for c in (Raw64Codec, Raw32Codec, F16Codec, ChebCodec, NNCodec)
+    c.name: c for c in (Raw64Codec, Raw32Codec, F16Codec, ChebCodec, NNCodec, NNLMCodec)
 }
 _BY_ID: dict[int, type[Codec]] = {c.codec_id: c for c in _CODECS.values()}
 

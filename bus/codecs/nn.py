@@ -86,11 +86,55 @@ def train_hidden(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     return q[:h].copy(), q[h:].copy()
 
 
+def _projected_residual(p: np.ndarray, s: np.ndarray, xn: np.ndarray) -> np.ndarray:
+    """The fit's residual with the output layer solved for the hidden weights p = (a, b)."""
+    h = p.size // 2
+    phi = np.hstack([_features(s, p[:h], p[h:]), np.ones((s.size, 1))])
+    sol = np.linalg.solve(phi.T @ phi + RIDGE * np.eye(h + 1), phi.T @ xn)
+    return (phi @ sol - xn).ravel()
+
+
+# Levenberg-Marquardt damping: start, bounds, and the factors of a rejected / accepted step.
+LM_DAMPING = (1e-3, 1e-12, 1e8, 4.0, 1 / 3)
+FD_STEP = 1e-7  # forward differences of the projected residual (O(1) weights, float64)
+# LM steps per packet. Measured on NMPC plans (benchmarks/results/codecs.json, H = 8): 2 steps
+# match nn:8's position error at np = 40 and beat it at np = 20 in a quarter of its time; more
+# steps fit the velocity kink at Nc better and the positions worse.
+LM_ITERATIONS = 2
+
+
+def train_hidden_lm(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Variable-projection Levenberg-Marquardt on the hidden weights, numpy only: the same
+    problem as train_hidden, without torch in the process. Never returns a worse fit."""
+    lam, lam_min, lam_max, up, down = LM_DAMPING
+    p = np.concatenate([a, b]).astype(float)
+    r = _projected_residual(p, s, xn)
+    cost = r @ r
+    eye = np.eye(p.size)
+    for _ in range(iterations):
+        J = np.column_stack([(_projected_residual(p + FD_STEP * e, s, xn) - r) / FD_STEP for e in eye])
+        A, g = J.T @ J, J.T @ r
+        while lam <= lam_max:
+            step = np.linalg.solve(A + lam * (np.diag(np.diag(A)) + 1e-12 * eye), -g)
+            r_new = _projected_residual(p + step, s, xn)
+            if np.isfinite(r_new).all() and r_new @ r_new < cost:
+                p, r, cost = p + step, r_new, r_new @ r_new
+                lam = max(lam * down, lam_min)
+                break
+            lam *= up
+        else:
+            break  # no step decreases the fit: a (local) minimum
+    h = a.size
+    return p[:h].copy(), p[h:].copy()
+
+
 class NNCodec(Codec):
     name = "nn"
     codec_id = 4
     default_param = 8
     param_range = (1, 256)
+    train = staticmethod(train_hidden)  # torch L-BFGS, as the method
+    weigh_by_range = False  # train on every state scaled to [-1, 1] alike
 
     def __init__(self, param: int, iterations: int = DEFAULT_ITERATIONS):
         super().__init__(param)
@@ -109,7 +153,9 @@ class NNCodec(Codec):
         xn = (x - mu) / scale
         a, b = self._warm if self._warm is not None else initial_hidden(self.param)
         if self.iterations > 0:
-            a, b = train_hidden(s, xn, a, b, self.iterations)
+            # weighed by range, the fit is in the states' own units: positions, which move most, count most
+            target = xn * (scale / scale.max()) if self.weigh_by_range else xn
+            a, b = self.train(s, target, a, b, self.iterations)
         # The receiver sees float32 hidden weights: fit the output layer to those.
         a, b = a.astype(np.float32).astype(float), b.astype(np.float32).astype(float)
         w, c = output_layer(s, xn, a, b)
@@ -125,3 +171,17 @@ class NNCodec(Codec):
             return _features(unit_time(t, t0, t1), a, b) @ w.T + c
 
         return Trajectory(fn, t0, t1, n)
+
+
+class NNLMCodec(NNCodec):
+    """The same network and payload, trained by numpy Levenberg-Marquardt (train_hidden_lm) on
+    the states in their own units: an nn agent without torch's 2.8 s import and 270 MB
+    (docs/decisions.md D19)."""
+
+    name = "nnlm"
+    codec_id = 5
+    train = staticmethod(train_hidden_lm)
+    weigh_by_range = True
+
+    def __init__(self, param: int, iterations: int = LM_ITERATIONS):
+        super().__init__(param, iterations)

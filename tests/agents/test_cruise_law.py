@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import solve_discrete_are
 
-from agents.design.cruise_law import cruise_gain
+from agents.design.cruise_law import cruise_gain, dare
 from agents.models import build_model
 from agents.models.registry import cruise_input
 from agents.ocp import OcpProblem, OcpSolver
@@ -58,6 +59,18 @@ def test_terminal_law_alone_brings_the_auv_onto_a_goal_cruising_at_any_heading(l
     g = np.array([*(V * 60.0 * d), heading, *(V * d), 0.0])
     assert np.linalg.norm(x[:2] - g[:2]) < 0.1
     assert abs(x[2] - heading) < 0.01
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_doubling_dare_matches_scipy_and_solves_the_riccati_equation(seed):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(4, 4))  # unstable in general
+    B = rng.normal(size=(4, 2))
+    Q, R = np.diag(rng.uniform(0.1, 2, 4)), np.diag(rng.uniform(0.1, 2, 2))
+    P = dare(A, B, Q, R)
+    np.testing.assert_allclose(P, solve_discrete_are(A, B, Q, R), rtol=1e-8, atol=1e-9)
+    residual = A.T @ P @ A - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q - P
+    assert np.abs(residual).max() <= 1e-8 * np.abs(P).max()
 
 
 def test_heading_frame_needs_fleet_coordinates():

@@ -47,10 +47,11 @@ def bound(spec: str, x: np.ndarray) -> np.ndarray:
         "cheb:7": CHEB_REL * big,
         "cheb:3": CHEB_REL * big,
         "nn:8": NN_REL * ptp + F32_REL * big,
+        "nnlm:8": NN_REL * ptp + F32_REL * big,
     }[spec]
 
 
-@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:3", "cheb:7", "nn:8"])
+@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:3", "cheb:7", "nn:8", "nnlm:8"])
 @settings(max_examples=40, deadline=None)
 @given(draw=trajectories)
 def test_round_trip_within_bound(spec, draw):
@@ -63,7 +64,7 @@ def test_round_trip_within_bound(spec, draw):
     assert np.all(np.abs(got - x) <= bound(spec, x))
 
 
-@pytest.mark.parametrize("spec", ["cheb:3", "nn:8"])
+@pytest.mark.parametrize("spec", ["cheb:3", "nn:8", "nnlm:8"])
 def test_resampled_at_receiver_grid(spec):
     """A receiver with T=0.07, Np=30 evaluates a T=0.1, Np=40 plan at its own instants."""
     t = 5.0 + 0.1 * np.arange(40)
@@ -73,7 +74,7 @@ def test_resampled_at_receiver_grid(spec):
     mine = 5.23 + 0.07 * np.arange(30)  # inside the sender's span [5.0, 8.9]
     err = np.abs(traj(mine) - truth(mine))
     scale = np.ptp(truth(t), axis=0)
-    tol = {"cheb:3": 2e-3, "nn:8": NN_REL}[spec]  # sin(0.3 t) is not a cubic: cheb:3 truncation 1e-3
+    tol = {"cheb:3": 2e-3, "nn:8": NN_REL, "nnlm:8": NN_REL}[spec]  # sin(0.3 t) is not a cubic: cheb:3 truncation 1e-3
     assert np.all(err <= tol * scale)
     assert traj.t_start == pytest.approx(5.0) and traj.t_end == pytest.approx(8.9)
 
@@ -105,6 +106,27 @@ def test_nn_warm_start_does_not_lose_accuracy():
         t, x = full_t[k : k + 40], full_x[k : k + 40]
         got = codec.decode(codec.encode(t, x), t, 3)(t)
         assert np.all(np.abs(got - x) <= NN_REL * np.ptp(x, axis=0))
+
+
+def test_nnlm_sends_the_nn_network_and_never_fits_worse_than_its_start():
+    """nnlm:8 and nn:8 share the network and payload layout; its LM steps only ever lower the fit's
+    residual, so the trained fit is at least as good as the untrained basis (iterations = 0)."""
+    from bus.codecs.nn import NNLMCodec, _projected_residual, initial_hidden, train_hidden_lm
+
+    t = 0.1 * np.arange(30)
+    x = np.column_stack([10 * np.cos(0.4 * t), 10 * np.sin(0.4 * t), 0.4 * t, np.sin(2 * t)])
+    lm, nn = codec_from_spec("nnlm:8"), codec_from_spec("nn:8")
+    assert lm.layout(30, 4) == nn.layout(30, 4) and lm.codec_id != nn.codec_id
+    s = 2 * t / t[-1] - 1
+    xn = (x - x.mean(0)) / (np.ptp(x, 0) / 2)
+    a0, b0 = initial_hidden(8)
+    start = _projected_residual(np.concatenate([a0, b0]), s, xn)
+    a, b = train_hidden_lm(s, xn, a0, b0, iterations=6)
+    end = _projected_residual(np.concatenate([a, b]), s, xn)
+    assert end @ end < start @ start
+    cold = NNLMCodec(8, iterations=0)
+    err = lambda c: np.max(np.abs(c.decode(c.encode(t, x), t, 4)(t) - x))  # noqa: E731
+    assert err(NNLMCodec(8, iterations=6)) <= err(cold) * 1.05
 
 
 def test_bad_input_and_specs_raise_codec_error():
