@@ -103,7 +103,10 @@ class SupervisorConfig:
 
 def main(cfg: SupervisorConfig) -> dict:
     keys = RunKeys(cfg.run)
-    rng = np.random.default_rng(cfg.seed)
+    # One random stream per link and per agent's measurement noise: the plans of one step arrive in
+    # whatever order the agents finish, and a shared stream would hand out delays by that race.
+    link_rng = {(a, b): np.random.default_rng([cfg.seed, 1, a, b]) for a, b in cfg.links}
+    noise_rng = {p.id: np.random.default_rng([cfg.seed, 2, p.id]) for p in cfg.plants}
     rec = Recorder(cfg.out / "events.jsonl")
     ids = [p.id for p in cfg.plants]
     next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
@@ -116,7 +119,7 @@ def main(cfg: SupervisorConfig) -> dict:
     deadline_misses = 0
     wall = cfg.clock == "wall"
     min_sep, collisions, violations = math.inf, 0, 0
-    pending: list[tuple[float, int, int, bytes]] = []
+    pending: list[tuple[float, int, int, int, bytes]] = []  # (release, sender, seq, receiver, packet)
     link_state = {k: {} for k in cfg.links}  # burst-loss state of every link
     seq = 0
     wall0 = time.perf_counter()
@@ -229,14 +232,15 @@ def main(cfg: SupervisorConfig) -> dict:
                     return "plan", sender
                 plans = 1 + (pkt.relay is not None)
                 for dst in cfg.receivers.get(sender, []):
-                    fate, delay = cfg.links[(sender, dst)].sample(rng, t, link_state[(sender, dst)])
+                    fate, delay = cfg.links[(sender, dst)].sample(link_rng[(sender, dst)], t,
+                                                                  link_state[(sender, dst)])
                     stats[str(fate)] += 1
                     rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
                               plans=plans, np=pkt.plan.np, n=pkt.plan.n)
                     if fate is Fate.delivered:
                         delays.append(delay)
                         seq += 1
-                        heapq.heappush(pending, (t + delay, seq, dst, data))
+                        heapq.heappush(pending, (t + delay, sender, seq, dst, data))  # ties: by sender
                 return "plan", sender
             try:
                 c = decode_control(data)
@@ -288,7 +292,7 @@ def main(cfg: SupervisorConfig) -> dict:
             for i in sorted(down & present):  # back: restarted (wall clock), or by its container's policy
                 bring_up(i, t, "restart_agent" if i in restarting else "agent_back")
             while pending and pending[0][0] <= t + 1e-12:
-                _, _, dst, data = heapq.heappop(pending)
+                _, _, _, dst, data = heapq.heappop(pending)
                 if dst in down:
                     stats["lost_down"] += 1
                     continue
@@ -302,7 +306,7 @@ def main(cfg: SupervisorConfig) -> dict:
                 waiting = {("plan", i) for i in due} | {("control", i) for i in due}
                 for i in due:
                     # wall: nothing is announced; the agent takes whatever has arrived
-                    y = x[i] + rng.normal(0.0, 1.0, x[i].size) * spec[i].noise  # noisy measurement
+                    y = x[i] + noise_rng[i].normal(0.0, 1.0, x[i].size) * spec[i].noise  # noisy measurement
                     measure[i].put(encode_measurement(Measurement(step=n, t_ref=t, x=tuple(y),
                                                                   n_deliveries=0 if wall else announced[i])))
                     announced[i] = 0

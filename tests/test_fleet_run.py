@@ -237,3 +237,16 @@ def test_killed_supervisor_leaves_an_incomplete_summary_and_agents_fall_back(tmp
     assert {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"} == {1, 2, 3}
     events = read_events(tmp_path / "run" / "events.jsonl")  # the log up to the kill survives
     assert max(e["t"] for e in events if e["ev"] == "state") == pytest.approx(2.0, abs=0.1)
+
+
+def test_lockstep_runs_are_reproducible_from_the_seed(v5_run, tmp_path):
+    """The same scenario and seed again: the same plants to the last bit and the same packet fates,
+    whatever order the five agents' plans reached the supervisor in."""
+    _, _, first = v5_run
+    r = up("scenarios/v5.toml", tmp_path, 3.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    again = read_events(tmp_path / "events.jsonl")
+    states = lambda ev: [e["x"] for e in ev if e["ev"] == "state"]  # noqa: E731
+    fates = lambda ev: sorted((e["t"], e["src"], e["dst"], e["fate"], e["delay"]) for e in ev if e["ev"] == "packet")  # noqa: E731
+    assert len(states(first)) == 31 and states(again) == states(first)
+    assert fates(again) == fates(first)
