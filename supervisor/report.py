@@ -117,6 +117,24 @@ def write_report(run_dir: Path) -> list[Path]:
         ax2.set_xlabel("t (s)")
         files.append(save(fig, run_dir / "controls_costs.png"))
 
+    margins_path = run_dir / "small_gain.json"
+    if margins_path.exists():  # V^i - max_j gamma_ij(V^j) [5.62] over time, as Fig. 5.16 for the leader
+        margins = json.loads(margins_path.read_text())
+        leader = summary.get("small_gain", {}).get("leader")
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for i, m in sorted(margins.items(), key=lambda kv: int(kv[0])):
+            if m["t"]:
+                bold = leader is not None and int(i) == leader
+                ax.plot(m["t"], m["margin"], lw=1.4 if bold else 0.7,
+                        label=f"agent {i}" + (" (leader)" if bold else ""))
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_yscale("symlog", linthresh=1e-3)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("small-gain margin")
+        ax.set_title("V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0")
+        ax.legend(fontsize=7)
+        files.append(save(fig, run_dir / "small_gain.png"))
+
     rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
                    for k, v in summary.items() if k != "processes")
     imgs = "".join(f'<figure><img src="{p.name}" width="720"><figcaption>{p.stem}</figcaption></figure>'

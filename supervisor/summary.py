@@ -24,7 +24,7 @@ def formation_errors(events: list[dict], slots: dict[int, np.ndarray], leader: i
     return np.array(rows)
 
 
-def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
+def small_gain_margins(events: list[dict], scenario) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """V^i_t - max_j gamma_ij(V^j_t) [5.62] at each of i's instants, V^j_t being j's latest cost
     at or before t (agents sample on their own clocks, so instants differ).
 
@@ -55,7 +55,7 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
         lam_min = float(np.linalg.eigvalsh(Q).min())
         held = {j: (np.array(sorted(costs.get(j, {}))), np.array([costs[j][t] for t in sorted(costs.get(j, {}))]))
                 for j in js}
-        rows = []
+        times, rows = [], []
         for t in sorted(costs[i]):
             latest = []
             for tj, vj in held.values():
@@ -64,19 +64,25 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, np.ndarray]:
                     break
                 latest.append(vj[k])
             else:
+                times.append(t)
                 rows.append(costs[i][t] - max(float(gain(c, v, lam_min)) for v in latest))
-        out[i] = np.array(rows)
+        out[i] = (np.array(times), np.array(rows))
     return out
 
 
-def _small_gain(events, scenario) -> dict:
-    margins = small_gain_margins(events, scenario)
+def _small_gain(events, scenario, out: Path) -> dict:
+    series = small_gain_margins(events, scenario)
+    # the margins over time, for the report's figure (Fig. 5.16); the summary keeps their verdicts
+    (out / "small_gain.json").write_text(json.dumps(
+        {str(i): {"t": t.tolist(), "margin": m.tolist()} for i, (t, m) in series.items()}) + "\n")
+    margins = {i: m for i, (_, m) in series.items()}
     leader = scenario.leader
     if not margins:
-        return {"min_margin": None, "holds": None, "leader_min_margin": None, "leader_holds": None}
+        return {"leader": leader, "min_margin": None, "holds": None, "leader_min_margin": None, "leader_holds": None}
     all_m = np.concatenate([m for m in margins.values() if len(m)]) if any(len(m) for m in margins.values()) else []
     lead = margins.get(leader, np.array([]))
-    return {"min_margin": float(np.min(all_m)) if len(all_m) else None,
+    return {"leader": leader,
+            "min_margin": float(np.min(all_m)) if len(all_m) else None,
             "holds": bool(len(all_m) and np.min(all_m) > 0),  # strictly, at every instant [5.62]
             "fraction_holding": float(np.mean(np.asarray(all_m) > 0)) if len(all_m) else None,
             "leader_min_margin": float(lead.min()) if len(lead) else None,
@@ -121,7 +127,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
                             "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
         "compression": {"codec": codec.spec, "ratio": ratio, "max_error": core["codec_max_error"]},
-        "small_gain": _small_gain(events, scenario),
+        "small_gain": _small_gain(events, scenario, out),
         "faults": faults(events, scenario, core["faults"]),
         "processes": processes,
     }

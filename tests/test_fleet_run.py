@@ -42,6 +42,22 @@ def test_packets_flow_only_along_graph_edges(v5_run):
     assert (4, 2) not in seen and (2, 4) in seen
 
 
+def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
+    out, s, _ = v5_run
+    margins = json.loads((out / "small_gain.json").read_text())
+    sc = load_any("scenarios/v5.toml")
+    assert set(margins) == {str(i) for i, js in sc.receives_from().items() if js}  # every agent with neighbours
+    every = [m for v in margins.values() for m in v["margin"]]
+    lead = margins[str(sc.leader)]["margin"]
+    assert s["small_gain"]["leader"] == sc.leader and len(lead) > 0
+    assert s["small_gain"]["min_margin"] == pytest.approx(min(every))
+    assert s["small_gain"]["leader_holds"] == (min(lead) > 0)
+    assert all(np.diff(v["t"]).min() > 0 for v in margins.values() if len(v["t"]) > 1)  # one per instant
+    for name in ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain"):
+        assert (out / f"{name}.png").stat().st_size > 10_000, name
+    assert "small_gain.png" in (out / "index.html").read_text()
+
+
 def test_summary_contract_and_processes(v5_run):
     _, s, _ = v5_run
     for key in ("scenario", "seed", "clock", "n_agents", "sim_time_s", "wall_time_s", "min_separation", "r_min",
