@@ -202,6 +202,7 @@ def supervisor_cmd(
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
     import os
+    import shutil
     from pathlib import Path
 
     from supervisor import run as sup_run
@@ -212,6 +213,8 @@ def supervisor_cmd(
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
     cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
+    Path(out).mkdir(parents=True, exist_ok=True)  # the run keeps what it ran: `dnmpc report` recomputes from it
+    shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
     core = sup_run.main(cfg)
     s = write_summary(Path(out), sc, seed, str(clock), core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     print(f"run {sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s, min separation "
@@ -329,13 +332,16 @@ def compose_cmd(
 
 @app.command("report")
 def report_cmd(run_dir: str = typer.Argument(..., help="A run directory written by `dnmpc up`.")) -> None:
-    """Regenerate a run's figures and its HTML page from its event log and summary."""
+    """Regenerate a run's summary (what derives from its event log and scenario), figures and HTML page."""
     from pathlib import Path
 
     from supervisor.report import write_report
+    from supervisor.summary import regenerate
 
     if not (Path(run_dir) / "events.jsonl").exists():
         raise ExitError(f"{run_dir}: not a run directory (no events.jsonl)")
+    if regenerate(Path(run_dir)) is not None:
+        print(Path(run_dir) / "summary.json", file=sys.stderr)
     for f in write_report(Path(run_dir)):
         print(f, file=sys.stderr)
 

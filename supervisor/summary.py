@@ -106,17 +106,31 @@ def faults(events: list[dict], scenario, core_faults: list[dict]) -> list[dict]:
     return sorted(out, key=lambda f: f["t"])
 
 
-def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
-    events = read_events(out / "events.jsonl")
+NETWORK_FAULTS = ("partition", "link_down")  # from the scenario; the rest the supervisor saw
+
+
+def derived(out: Path, scenario, events: list[dict], process_faults: list[dict]) -> dict:
+    """The summary's fields computed from the event log and the scenario (and small_gain.json)."""
     slots = {a.id: np.asarray(a.slot, dtype=float) for a in scenario.agents}
-    leader = scenario.leader
-    fe = formation_errors(events, slots, leader)
+    fe = formation_errors(events, slots, scenario.leader)
     after = fe[int(SETTLE_FRACTION * len(fe)):] if len(fe) else fe
     packets = [e for e in events if e["ev"] == "packet"]
-    codec = codec_from_spec(scenario.codec)
     # [5.19] per packet against the raw float64 of every plan it carries (a relayed leader plan too)
     raw = sum(8 * e["n"] * e["np"] * e["plans"] for e in packets)
-    ratio = 1.0 - sum(e["bytes"] for e in packets) / raw if packets else None
+    return {
+        "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
+                            "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
+        "compression": {"codec": codec_from_spec(scenario.codec).spec,
+                        "ratio": 1.0 - sum(e["bytes"] for e in packets) / raw if packets else None},
+        "small_gain": _small_gain(events, scenario, out),
+        "faults": faults(events, scenario, process_faults),
+    }
+
+
+def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
+    events = read_events(out / "events.jsonl")
+    d = derived(out, scenario, events, core["faults"])
+    d["compression"]["max_error"] = core["codec_max_error"]
     summary = {
         "scenario": scenario.name, "seed": seed, "clock": clock, "n_agents": len(scenario.agents),
         **{k: core[k] for k in ("sim_time_s", "wall_time_s", "min_separation", "r_min", "collisions",
@@ -124,12 +138,28 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "solves": core["solves"],
         "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
         "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
-        "formation_error": {"final": float(fe[-1].max()) if len(fe) else None,
-                            "rms_after_settle": float(np.sqrt(np.mean(after**2))) if len(after) else None},
-        "compression": {"codec": codec.spec, "ratio": ratio, "max_error": core["codec_max_error"]},
-        "small_gain": _small_gain(events, scenario, out),
-        "faults": faults(events, scenario, core["faults"]),
+        **d,
         "processes": processes,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def regenerate(out: Path) -> dict | None:
+    """Recompute the derived fields of a run's summary from its event log and the scenario copy the
+    supervisor left (`dnmpc report`); the counters only the supervisor kept stay as they were."""
+    from supervisor.scenario import load_any
+
+    path = out / "summary.json"
+    scen = next((out / f for f in ("scenario.toml", "scenario.json") if (out / f).exists()), None)
+    if not path.exists() or scen is None or not (out / "events.jsonl").exists():
+        return None
+    summary = json.loads(path.read_text())
+    if summary.get("complete") is False:  # the supervisor was killed: nothing to recompute against
+        return summary
+    process_faults = [f for f in summary.get("faults", []) if f["action"] not in NETWORK_FAULTS]
+    d = derived(out, load_any(scen), read_events(out / "events.jsonl"), process_faults)
+    d["compression"]["max_error"] = summary.get("compression", {}).get("max_error")
+    summary.update(d)
+    path.write_text(json.dumps(summary, indent=1) + "\n")
     return summary

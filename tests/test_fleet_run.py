@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -56,6 +57,25 @@ def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
     for name in ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain"):
         assert (out / f"{name}.png").stat().st_size > 10_000, name
     assert "small_gain.png" in (out / "index.html").read_text()
+
+
+def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_run, tmp_path):
+    out, s, _ = v5_run
+    assert (out / "scenario.toml").read_text() == open("scenarios/v5.toml").read()  # what ran is kept
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    spoiled = {**s, "formation_error": None, "small_gain": None, "compression": {"max_error": 0.5}, "faults": []}
+    (copy / "summary.json").write_text(json.dumps(spoiled))
+    (copy / "small_gain.json").unlink()
+    (copy / "small_gain.png").unlink()
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "report", str(copy)], capture_output=True, text=True,
+                       timeout=RUN_TIMEOUT_S)
+    assert r.returncode == 0, r.stderr
+    again = json.loads((copy / "summary.json").read_text())
+    for key in ("formation_error", "small_gain", "faults"):
+        assert again[key] == s[key], key
+    assert again["compression"] == {**s["compression"], "max_error": 0.5}  # the supervisor's count is kept
+    assert again["packets"] == s["packets"] and (copy / "small_gain.png").exists()
 
 
 def test_summary_contract_and_processes(v5_run):
