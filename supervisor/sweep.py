@@ -2,7 +2,8 @@
 
 A parameter is a dotted path into the scenario file (``network.delay.high``,
 ``agents.1.Np`` for the second agent, ``codec``) with comma-separated
-values, each read as a TOML value (bare words are strings). Cells are the
+values, each read as a TOML value (bare words are strings; arrays such as
+``[0.0, 5.0]`` keep their commas). Cells are the
 product of every parameter's values and the seeds, in a fixed order, so a
 cell index names the same run everywhere: here, in a Kubernetes Indexed Job
 (`--emit k8s`, one cell per pod index) and in `--collect`. Each cell's
@@ -62,12 +63,30 @@ def _value(token: str):
         return token  # a bare word: a string (e.g. a codec spec nn:8)
 
 
+def _split(values: str) -> list[str]:
+    """Comma-separated values; commas inside brackets or quotes belong to a TOML array or string."""
+    out, depth, quote, start = [], 0, "", 0
+    for k, ch in enumerate(values):
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            out.append(values[start:k])
+            start = k + 1
+    return [*out, values[start:]]
+
+
 def parse_param(text: str) -> Param:
     """``KEY=V1,V2,...`` -> Param; a malformed one is a one-line error naming it."""
     key, sep, values = text.partition("=")
     if not sep or not key.strip() or not values.strip():
         raise SweepError(f"--param {text!r}: expected KEY=V1,V2,... (e.g. network.delay.high=0.5,1,2)")
-    vals = tuple(_value(v) for v in values.split(",") if v.strip())
+    vals = tuple(_value(v) for v in _split(values) if v.strip())
     if len(set(map(repr, vals))) != len(vals):
         raise SweepError(f"--param {key}: repeated values {vals}")
     return Param(key.strip(), vals)

@@ -8,6 +8,7 @@ threshold Delta_bar = R_min / v_max [5.23] is marked.
 
 from __future__ import annotations
 
+import json
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -44,8 +45,9 @@ def plot_sweep(rows: list[dict], keys: list[str], path: Path) -> Path:
     fig, axes = plt.subplots(len(keys), 4, figsize=(15, 3.4 * len(keys)), squeeze=False)
     for row_axes, key in zip(axes, keys, strict=True):
         by = defaultdict(list)
-        for r in ok:
-            by[r[key]].append(r)
+        for r in ok:  # an array or table value (a slot, a delay model) is labelled by its JSON
+            v = r[key]
+            by[v if isinstance(v, int | float | str) else json.dumps(v)].append(r)
         values = list(by)
         numeric = all(isinstance(v, int | float) for v in values)
         xs = sorted(values) if numeric else values

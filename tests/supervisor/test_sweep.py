@@ -22,6 +22,9 @@ def test_parse_param_reads_toml_values_and_bare_words():
     assert p == Param("network.delay.high", (0.5, 2, 10.0))
     assert parse_param("codec=nn:8,cheb:8").values == ("nn:8", "cheb:8")
     assert parse_param('x=true,"nn:8"').values == (True, "nn:8")
+    assert parse_param('agents.1.slot=[-5.0, -2.0],[-7, -3]').values == ([-5.0, -2.0], [-7, -3])
+    assert parse_param('network.delay={ dist = "uniform", low = 0.1, high = 2.0 },"a,b"').values == (
+        {"dist": "uniform", "low": 0.1, "high": 2.0}, "a,b")
 
 
 def test_cells_are_the_product_in_a_fixed_order():
