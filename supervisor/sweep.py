@@ -17,6 +17,7 @@ import copy
 import csv
 import itertools
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -147,7 +148,9 @@ def write_grid(out: Path, source: str, params: list[Param], seeds: list[int], du
     path = out / "grid.json"
     if path.exists() and json.loads(path.read_text()) != grid:
         raise SweepError(f"{out}: holds a different sweep (grid.json); choose another --out")
-    path.write_text(json.dumps(grid, indent=1) + "\n")
+    tmp = path.with_name(f".grid.{os.getpid()}.json")  # pods of a cluster sweep write it at once: atomically
+    tmp.write_text(json.dumps(grid, indent=1) + "\n")
+    os.replace(tmp, path)
 
 
 def run_cell(doc: dict, cell: Cell, out: Path, duration: float | None, source: str) -> dict:
