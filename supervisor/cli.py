@@ -174,12 +174,9 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
 
 
 def _fleet(scenario: str):
-    from supervisor.scenario import FleetScenario, load_any
+    from supervisor.scenario import load_fleet
 
-    sc = load_any(scenario)
-    if not isinstance(sc, FleetScenario):
-        raise ExitError(f"{scenario}: a single-system scenario; `dnmpc design` runs it")
-    return sc
+    return load_fleet(scenario)
 
 
 def _logging() -> None:

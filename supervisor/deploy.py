@@ -12,7 +12,7 @@ import json
 import re
 from pathlib import Path
 
-from supervisor.scenario import FleetScenario, ScenarioError, load_any
+from supervisor.scenario import FleetScenario, ScenarioError, load_fleet
 
 IMAGE = "dnmpc:0.1.0"
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # the eclipse-zenoh version pinned in pyproject.toml
@@ -70,13 +70,6 @@ def to_yaml(node, indent: int = 0, flow: tuple[str, ...] = ()) -> str:
     return pad + _scalar(node) + "\n"
 
 
-def _fleet(path: str) -> FleetScenario:
-    sc = load_any(path)
-    if not isinstance(sc, FleetScenario):
-        raise ScenarioError(f"{path}: a single-system scenario; deploy files are for fleet scenarios")
-    return sc
-
-
 def _rel(path: str) -> str:
     """The scenario's path as seen from deploy/ (one level below the checkout's root)."""
     p = Path(path)
@@ -96,7 +89,7 @@ def agent_command(sc: FleetScenario, agent_id: int | str, endpoint: str) -> list
 
 def compose_files(path: str, clock: str = "lockstep") -> dict[str, str]:
     """docker-compose.yml and its two overrides (router, netem) for the scenario at ``path``."""
-    sc = _fleet(path)
+    sc = load_fleet(path)
     src = path
     mount = f"{_rel(path)}:{SCENARIO_PATH}:ro"
     base = {"name": f"dnmpc-{sc.name}", "services": {}}
@@ -155,7 +148,7 @@ def _container(name: str, cmd: list[str], extra: dict | None = None) -> dict:
 
 def k8s_files(path: str, clock: str = "lockstep") -> dict[str, str]:
     """ConfigMap, supervisor Deployment and Service, agents StatefulSet (ordinal = agent id)."""
-    sc = _fleet(path)
+    sc = load_fleet(path)
     ids = sorted(a.id for a in sc.agents)
     if ids != list(range(ids[0], ids[0] + len(ids))):
         raise ScenarioError(f"{path}: agents: ids {ids} are not consecutive; a StatefulSet's ordinals are")
@@ -210,7 +203,7 @@ def write_sweep_job(path: str, params: list[str], seeds: int, duration: float | 
     (a ReadWriteMany claim ``dnmpc-results``); `dnmpc sweep --collect` merges them afterwards."""
     from supervisor.sweep import cells, parse_param
 
-    sc = _fleet(path)
+    sc = load_fleet(path)
     n = len(cells([parse_param(p) for p in params], list(range(1, seeds + 1))))
     name = f"dnmpc-sweep-{sc.name}"
     args = ["sweep", SCENARIO_PATH, *[a for p in params for a in ("--param", p)], "--seeds", str(seeds),

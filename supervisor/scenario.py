@@ -322,19 +322,31 @@ class FleetScenario(_Strict):
         return ids, A
 
 
-def load_any(path: str | Path) -> Scenario | FleetScenario:
-    """Load a single-system or a fleet scenario (a fleet file has [[agents]]): TOML, or the same
-    structure as JSON (what `dnmpc sweep` writes for each grid cell)."""
+def read_document(path: str | Path) -> dict:
+    """A scenario file's document, unvalidated: TOML, or the same structure as JSON (what
+    `dnmpc sweep` writes for each grid cell)."""
     path = Path(path)
     try:
         text = path.read_text()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
     try:
-        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+        return json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise ScenarioError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})") from None
-    return validate(data, str(path))
+
+
+def load_any(path: str | Path) -> Scenario | FleetScenario:
+    """Load a single-system or a fleet scenario (a fleet file has [[agents]])."""
+    return validate(read_document(path), str(path))
+
+
+def load_fleet(path: str | Path) -> FleetScenario:
+    """A fleet scenario (see load_any for either kind)."""
+    sc = load_any(path)
+    if not isinstance(sc, FleetScenario):
+        raise ScenarioError(f"{path}: a single-system scenario where a fleet one is needed (`dnmpc design` runs it)")
+    return sc
 
 
 def validate(data: dict, where: str) -> Scenario | FleetScenario:

@@ -26,7 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from supervisor.scenario import FleetScenario, ScenarioError, load_any, validate
+from supervisor.scenario import load_any, load_fleet, read_document, validate
 
 # Summary fields of a table row (dotted paths into summary.json).
 COLUMNS = ("min_separation", "r_min", "collisions", "constraint_violations", "formation_error.rms_after_settle",
@@ -134,11 +134,9 @@ def cell_scenario(doc: dict, cell: Cell, source: str) -> dict:
 
 
 def scenario_document(path: str) -> dict:
-    sc = load_any(path)
-    if not isinstance(sc, FleetScenario):
-        raise ScenarioError(f"{path}: a single-system scenario; a sweep needs a fleet scenario")
-    p = Path(path)
-    return json.loads(p.read_text()) if p.suffix == ".json" else tomllib.loads(p.read_text())
+    """The fleet scenario's document, which the cells modify."""
+    load_fleet(path)
+    return read_document(path)
 
 
 def write_grid(out: Path, source: str, params: list[Param], seeds: list[int], duration: float | None) -> None:
