@@ -83,11 +83,11 @@ class Controller:
             self._last_U, self._age = U, self._age + 1
             return ControlStep(U[0], Source.shifted_plan, plan, "", 0.0, 0)
         self.reset()
-        z0 = np.asarray(mdl.output(sp.x0, np.clip(np.zeros(mdl.m), mdl.u_lower, mdl.u_upper))).ravel()
+        z0 = np.asarray(mdl.output(sp.x0, mdl.safe_input())).ravel()
         e0 = z0 - np.asarray(sp.goal)[0]
         if pb.terminal_level is not None and e0 @ pb.Qf @ e0 <= pb.terminal_level:
             u_ref = np.zeros(mdl.m) if sp.u_ref is None else np.asarray(sp.u_ref, dtype=float)
             u = np.asarray(self.solver.terminal_law(z0, np.asarray(sp.goal)[0], u_ref)).ravel()
             return ControlStep(u, Source.terminal_law, self.solver.evaluate(sp, np.tile(u, (pb.Nc, 1))), "", 0.0, 0)
-        u = np.clip(np.zeros(mdl.m), mdl.u_lower, mdl.u_upper)
+        u = mdl.safe_input()
         return ControlStep(u, Source.safe_stop, self.solver.evaluate(sp, np.tile(u, (pb.Nc, 1))), "", 0.0, 0)

@@ -208,7 +208,7 @@ def main(cfg: AgentConfig) -> int:
         beacons = session.declare_subscriber(keys.clock(), on_beacon)
         token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
-        safe = np.clip(np.zeros(cfg.model.m), cfg.model.u_lower, cfg.model.u_upper)
+        safe = cfg.model.safe_input()
         silent, last_step = False, 0
         while True:
             item = measurements.get(timeout=cfg.silence_s)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.models.base import safe_input
 from bus.clock import LocalClock
 from bus.keys import RunKeys
 from bus.messages import (
@@ -148,8 +149,7 @@ class Supervisor:
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
     def _safe_input(self, i: int) -> np.ndarray:  # a vehicle without its controller: thrust off (D12)
-        ps = self.spec[i]
-        return np.clip(np.zeros(ps.u_lower.size), ps.u_lower, ps.u_upper)
+        return safe_input(self.spec[i].u_lower, self.spec[i].u_upper)
 
     # -- faults (decisions D18) --------------------------------------------------------------------
 

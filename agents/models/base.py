@@ -37,6 +37,9 @@ class VehicleModel:
     def nz(self) -> int:
         return int(self.output.size1_out(0))
 
+    def safe_input(self) -> np.ndarray:
+        return safe_input(self.u_lower, self.u_upper)
+
     def step(self, x, u) -> np.ndarray:
         return np.asarray(self.f(x, u)).ravel()
 
@@ -59,6 +62,11 @@ class VehicleModel:
         u = ca.SX.sym("u", self.m)
         fx = self.f(x, u)
         return ca.Function("jacobians", [x, u], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
+
+
+def safe_input(u_lower: np.ndarray, u_upper: np.ndarray) -> np.ndarray:
+    """The zero input projected into U: the safe stop (the AUV cuts thrust; decisions D12)."""
+    return np.clip(np.zeros(np.size(u_lower)), u_lower, u_upper)
 
 
 def discretise_rk4(rhs: ca.Function, T: float, substeps: int = 1) -> ca.Function:
