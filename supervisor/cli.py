@@ -107,8 +107,8 @@ def design_cmd(
     import numpy as np
 
     from agents.design.pipeline import design, online
-    from supervisor.design_figures import write_figures
-    from supervisor.scenario import FleetScenario, design_inputs, load_any
+    from supervisor.reports.design_figures import write_figures
+    from supervisor.scenario.schema import FleetScenario, design_inputs, load_any
 
     sc = load_any(scenario)
     if isinstance(sc, FleetScenario):
@@ -151,8 +151,8 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
 
     from agents.design.fleet import design_agent
     from agents.design.small_gain import has_spanning_tree, strongly_connected
-    from supervisor.design_figures import write_fleet_figure
-    from supervisor.scenario import fleet_design_inputs
+    from supervisor.reports.design_figures import write_fleet_figure
+    from supervisor.scenario.schema import fleet_design_inputs
 
     ids = [a.id for a in sc.agents] if agent == -1 else [agent]
     reports = [design_agent(fleet_design_inputs(sc, i)) for i in ids]
@@ -174,7 +174,7 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
 
 
 def _fleet(scenario: str):
-    from supervisor.scenario import load_fleet
+    from supervisor.scenario.schema import load_fleet
 
     return load_fleet(scenario)
 
@@ -202,9 +202,9 @@ def supervisor_cmd(
     import shutil
     from pathlib import Path
 
-    from supervisor import run as sup_run
-    from supervisor.fleet_config import supervisor_config
-    from supervisor.summary import write_summary
+    from supervisor.reports.summary import write_summary
+    from supervisor.runtime import loop as sup_run
+    from supervisor.scenario.fleet_config import supervisor_config
 
     _logging()
     sc = _fleet(scenario)
@@ -228,7 +228,7 @@ def agent_cmd(
 ) -> None:
     """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
     from agents import process
-    from supervisor.fleet_config import agent_config
+    from supervisor.scenario.fleet_config import agent_config
 
     _logging()
     code = process.main(agent_config(_fleet(scenario), agent_id, connect, run))
@@ -248,7 +248,7 @@ def up_cmd(
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
     from pathlib import Path
 
-    from supervisor.launcher import up
+    from supervisor.launch.launcher import up
 
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
@@ -279,7 +279,7 @@ def sweep_cmd(
     import os
     from pathlib import Path
 
-    from supervisor import sweep as sw
+    from supervisor.experiments import sweep as sw
 
     if collect:
         rows = sw.collect(Path(collect))
@@ -294,7 +294,7 @@ def sweep_cmd(
     sc = _fleet(scenario)
     folder = Path(out) if out else Path("runs") / f"sweep-{sc.name}"
     if emit:
-        from supervisor.deploy import write_sweep_job
+        from supervisor.deploy_files import write_sweep_job
 
         if emit != "k8s":
             raise ExitError(f"--emit {emit}: only k8s is supported")
@@ -318,7 +318,7 @@ def compose_cmd(
     """Deploy files of a scenario: docker compose (plain, router, netem) and Kubernetes manifests."""
     from pathlib import Path
 
-    from supervisor.deploy import compose_files, write_deploy
+    from supervisor.deploy_files import compose_files, write_deploy
 
     if not out:
         sys.stdout.write(compose_files(scenario, str(clock))["docker-compose.yml"])
@@ -332,8 +332,8 @@ def report_cmd(run_dir: str = typer.Argument(..., help="A run directory written 
     """Regenerate a run's summary (what derives from its event log and scenario), figures and HTML page."""
     from pathlib import Path
 
-    from supervisor.report import write_report
-    from supervisor.summary import regenerate
+    from supervisor.reports.report import write_report
+    from supervisor.reports.summary import regenerate
 
     if not (Path(run_dir) / "events.jsonl").exists():
         raise ExitError(f"{run_dir}: not a run directory (no events.jsonl)")

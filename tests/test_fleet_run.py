@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from supervisor.recorder import read_events
-from supervisor.scenario import load_any
+from supervisor.runtime.recorder import read_events
+from supervisor.scenario.schema import load_any
 from tests.helpers import scenario_variant
 
 RUN_TIMEOUT_S = 300

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from supervisor.scenario import ScenarioError, load_any
+from supervisor.scenario.schema import ScenarioError, load_any
 from tests.helpers import scenario_variant
 
 

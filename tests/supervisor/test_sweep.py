@@ -11,8 +11,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from supervisor.sweep import Param, SweepError, cells, parse_param, set_field, sweep
-from supervisor.sweep_figures import wilson
+from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
+from supervisor.experiments.sweep_figures import wilson
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -42,9 +42,9 @@ from bus.messages import (
 )
 from bus.packet import PacketError, decode_packet
 from bus.session import Inbox, connector, listener, open_session, publisher
-from supervisor.liveliness import Liveliness
-from supervisor.network.link_model import Fate, LinkModel
-from supervisor.recorder import Recorder
+from supervisor.runtime.liveliness import Liveliness
+from supervisor.runtime.network.link_model import Fate, LinkModel
+from supervisor.runtime.recorder import Recorder
 
 log = logging.getLogger("dnmpc.supervisor")
 
@@ -52,7 +52,7 @@ READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
-# The progress line; `dnmpc up` parses it into its progress bar (supervisor/launcher.py).
+# The progress line; `dnmpc up` parses it into its progress bar (supervisor/launch/launcher.py).
 PROGRESS_FORMAT = "progress t %.2f / %.2f s  real-time factor %.2f  min separation %.2f  packets lost %d / %d"
 # A scheduled agent fault; `dnmpc up` acts on it (kills or restarts the process) and the
 # supervisor waits, in lockstep, until the agent's liveliness token says it happened.

@@ -19,7 +19,7 @@ matplotlib.use("Agg")  # files only: no display on servers and in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from supervisor.design_figures import save  # noqa: E402
+from supervisor.reports.design_figures import save  # noqa: E402
 
 Z95 = 1.959964
 

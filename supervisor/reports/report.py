@@ -17,8 +17,8 @@ matplotlib.use("Agg")  # files only: no display on servers and in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from supervisor.design_figures import save  # noqa: E402
-from supervisor.recorder import read_events  # noqa: E402
+from supervisor.reports.design_figures import save  # noqa: E402
+from supervisor.runtime.recorder import read_events  # noqa: E402
 
 MARK_EVERY = 10  # heading markers every 10 recorded samples, as in Fig. 5.6
 

@@ -6,16 +6,16 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.agent import AgentConfig
 from agents.design.cruise_law import cruise_gain
 from agents.models import build_model
 from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
-from agents.process import AgentConfig
 from agents.reference import WaypointPath
 from bus.clock import LocalClock
-from supervisor.network.link_model import Burst, LinkModel
-from supervisor.run import PlantSpec, SupervisorConfig
-from supervisor.scenario import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
+from supervisor.runtime.loop import PlantSpec, SupervisorConfig
+from supervisor.runtime.network.link_model import Burst, LinkModel
+from supervisor.scenario.schema import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
 
 # Fine integration step of the true plants; every agent's T must be a multiple of it.
 PLANT_STEP_S = 0.01

@@ -26,7 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from supervisor.scenario import load_any, load_fleet, read_document, validate
+from supervisor.scenario.schema import load_any, load_fleet, read_document, validate
 
 # Summary fields of a table row (dotted paths into summary.json).
 COLUMNS = ("min_separation", "r_min", "collisions", "constraint_violations", "formation_error.rms_after_settle",
@@ -263,7 +263,7 @@ def collect(out: Path) -> list[dict]:
         numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in col if v is not None)
         columns[k] = [None if v is None else float(v) if numeric else str(v) for v in col]
     pq.write_table(pa.table(columns), out / "table.parquet")
-    from supervisor.sweep_figures import plot_sweep
+    from supervisor.experiments.sweep_figures import plot_sweep
 
     plot_sweep(rows, [p["key"] for p in grid["params"]], out / "sweep.png")
     return rows

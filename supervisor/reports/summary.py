@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from bus.codecs import codec_from_spec
-from supervisor.recorder import read_events
+from supervisor.runtime.recorder import read_events
 
 SETTLE_FRACTION = 0.3  # formation error "after settling": the last 70 % of the run
 
@@ -148,7 +148,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
 def regenerate(out: Path) -> dict | None:
     """Recompute the derived fields of a run's summary from its event log and the scenario copy the
     supervisor left (`dnmpc report`); the counters only the supervisor kept stay as they were."""
-    from supervisor.scenario import load_any
+    from supervisor.scenario.schema import load_any
 
     path = out / "summary.json"
     scen = next((out / f for f in ("scenario.toml", "scenario.json") if (out / f).exists()), None)

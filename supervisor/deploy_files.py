@@ -12,7 +12,7 @@ import json
 import re
 from pathlib import Path
 
-from supervisor.scenario import FleetScenario, ScenarioError, load_fleet
+from supervisor.scenario.schema import FleetScenario, ScenarioError, load_fleet
 
 IMAGE = "dnmpc:0.1.0"
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # the eclipse-zenoh version pinned in pyproject.toml
@@ -201,7 +201,7 @@ def write_sweep_job(path: str, params: list[str], seeds: int, duration: float | 
                     parallelism: int = 4) -> Path:
     """A Kubernetes Indexed Job running one sweep cell per pod index, results on a shared volume
     (a ReadWriteMany claim ``dnmpc-results``); `dnmpc sweep --collect` merges them afterwards."""
-    from supervisor.sweep import cells, parse_param
+    from supervisor.experiments.sweep import cells, parse_param
 
     sc = load_fleet(path)
     n = len(cells([parse_param(p) for p in params], list(range(1, seeds + 1))))

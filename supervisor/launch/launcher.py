@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from bus.session import free_endpoint
-from supervisor.report import write_report
+from supervisor.reports.report import write_report
 
 GRACE_S = 10.0
 _PROGRESS = re.compile(r"progress t ([\d.]+) / ([\d.]+) s  real-time factor ([\d.]+)  min separation ([\d.]+|inf)"
@@ -239,7 +239,7 @@ def _finish_summary(out: Path, fleet: _Fleet, name: str, seed: int, clock: str) 
     else:
         if not (out / "events.jsonl").exists():
             return
-        from supervisor.recorder import read_events
+        from supervisor.runtime.recorder import read_events
 
         events = read_events(out / "events.jsonl")
         summary = {"scenario": name, "seed": seed, "clock": clock, "complete": False,

@@ -1,0 +1,158 @@
+"""One agent (Algorithm 7, online part), without transport: packets in, a control and a packet out.
+
+At each sampling instant: take the delivered packets, convert their stamps
+(sender local time) to reference time with the offset each packet carries,
+keep each neighbour's latest plan and the leader's (directly or relayed,
+hop count kept), solve the OCP, and return the control and the compressed
+plan stamped with local time (relaying the leader's). A bad packet is
+counted and dropped, never fatal. agents/process.py drives it over Zenoh.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.controller import Controller, Source
+from agents.models.base import VehicleModel
+from agents.neighbours import constant_velocity_tail, resample
+from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
+from agents.reference import WaypointPath, unwrap_heading
+from bus.clock import LocalClock
+from bus.codecs import Trajectory, codec_by_id, codec_from_spec
+from bus.messages import Control
+from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
+
+log = logging.getLogger("dnmpc.agent")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    id: int
+    run: str
+    endpoint: str
+    model: VehicleModel
+    Np: int
+    Nc: int
+    Q: np.ndarray
+    R: np.ndarray
+    S: tuple[np.ndarray, ...]  # one per neighbour, in ``neighbours`` order
+    neighbours: tuple[int, ...]  # G^i: the agents i receives from
+    align: np.ndarray  # (M, nz) a^ij = slot_j - slot_i on the positions [5.95]
+    leader: int
+    slot: np.ndarray  # own formation position relative to the leader
+    reference: WaypointPath
+    u_cruise: np.ndarray  # trim input of the cruise speed: the terminal law's u_ref
+    K: np.ndarray | None  # terminal gain on the goal error in the goal's heading frame; None: 0 (D11, D17)
+    collision: CollisionSpec
+    codec: str
+    delta_bar: float  # packets older than this are ignored [5.23]
+    constraint_margin: float = 0.0  # rho_x of the online OCP at every step (decisions D15)
+    constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
+    silence_s: float = 30.0
+    clock: LocalClock = LocalClock()  # this agent's own clock (offset, drift from reference time)
+
+
+@dataclass
+class _Known:
+    traj: Trajectory  # on reference time
+    stamp: float  # reference time of its first sample (the origin's: two-hop delays add up)
+
+
+def _trajectory(plan: Plan, offset: float) -> Trajectory:
+    """A plan on reference time: its sender's local stamps less the sender's clock offset."""
+    return codec_by_id(plan.codec_id, plan.codec_param).decode(plan.payload, plan.sample_times() - offset, plan.n)
+
+
+class Agent:
+    def __init__(self, cfg: AgentConfig):
+        self.cfg = cfg
+        pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S, K=cfg.K,
+                        heading_frame=cfg.K is not None,
+                        collision=cfg.collision, constrained_states=cfg.constrained_states)
+        self.controller = Controller(OcpSolver(pb))
+        self.codec = codec_from_spec(cfg.codec)
+        self.plans: dict[int, _Known] = {}
+        self.leader_plan: _Known | None = None
+        self.leader_packet_plan: tuple[Plan, int, float] | None = None  # what we relay: plan, hops, offset
+        self.offset = 0.0  # estimate of (local - reference) from the beacons
+        self.counts: Counter[str] = Counter()
+        self.seq = 0
+
+    def receive(self, data: bytes, now: float) -> None:
+        """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
+        try:
+            pkt = decode_packet(data)
+        except PacketError as exc:
+            self.counts["rejected"] += 1
+            log.warning("agent %d: packet rejected: %s", self.cfg.id, exc)
+            return
+        sent = pkt.plan.stamp - pkt.offset  # reference time
+        if now - sent > self.cfg.delta_bar:  # the packet's delay, estimated from both clocks [5.23]
+            self.counts["stale"] += 1
+            return
+        self.counts["received"] += 1
+        known = _Known(_trajectory(pkt.plan, pkt.offset), sent)
+        if pkt.agent_id in self.cfg.neighbours:
+            old = self.plans.get(pkt.agent_id)
+            if old is None or old.stamp < known.stamp:
+                self.plans[pkt.agent_id] = known
+        candidates = []
+        if pkt.agent_id == self.cfg.leader:
+            candidates.append((pkt.plan, 1, pkt.offset))
+        if pkt.relay is not None and pkt.relay.origin == self.cfg.leader:
+            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset))
+        for plan, hops, offset in candidates:
+            stamp = plan.stamp - offset
+            if self.leader_plan is None or stamp > self.leader_plan.stamp:
+                self.leader_plan = _Known(_trajectory(plan, offset), stamp)
+                self.leader_packet_plan = (plan, hops, offset)
+
+    def goal(self, t: float, z0: np.ndarray) -> np.ndarray:
+        cfg = self.cfg
+        times = t + cfg.model.T * np.arange(cfg.Np + 1)
+        if cfg.id == cfg.leader:
+            g = cfg.reference(times)
+        elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
+            g, _ = resample(self.leader_plan.traj, times)
+            g = g.copy()
+            g[:, :2] += cfg.slot
+        else:  # nothing heard from the leader yet: keep going as we are
+            g = constant_velocity_tail(z0, times - t)
+        return unwrap_heading(g, z0[2])
+
+    def step(self, t: float, x: np.ndarray) -> tuple[Control, bytes]:
+        """One sampling instant at (estimated) reference time t."""
+        cfg = self.cfg
+        mdl = cfg.model
+        z0 = np.asarray(mdl.output(x, cfg.u_cruise)).ravel()
+        times = t + mdl.T * np.arange(cfg.Np + 1)
+        neigh = np.zeros((len(cfg.neighbours), cfg.Np + 1, mdl.nz))
+        active = np.zeros(len(cfg.neighbours))
+        for s, j in enumerate(cfg.neighbours):
+            known = self.plans.get(j)
+            if known is not None and t - known.stamp <= cfg.delta_bar:
+                neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
+                active[s] = 1.0
+        sp = StepParams(x0=x, goal=self.goal(t, z0), u_ref=cfg.u_cruise,
+                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=cfg.align,
+                        rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
+        step = self.controller.step(sp)
+        plan_z = step.solution.outputs
+        payload = self.codec.encode(times, plan_z)
+        back = self.codec.decode(payload, times, mdl.nz)(times)
+        codec_error = float(np.max(np.abs(back[:, :2] - plan_z[:, :2])))
+        plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=self.codec.codec_id,
+                    codec_param=self.codec.param, payload=payload)  # stamped with local time
+        relay = None
+        if cfg.id != cfg.leader and self.leader_packet_plan is not None:
+            p, hops, offset = self.leader_packet_plan
+            relay = Relay(origin=cfg.leader, hops=hops, plan=p, origin_offset=offset)
+        pkt = Packet(agent_id=cfg.id, seq=self.seq, plan=plan, relay=relay, offset=self.offset)
+        self.seq += 1
+        cost = step.solution.cost if step.source is Source.optimal else float("nan")
+        return Control(step=0, u=tuple(step.u), source=str(step.source), solve_ms=step.solve_ms, cost=cost,
+                       codec_error=codec_error, offset_estimate=self.offset), encode_packet(pkt)

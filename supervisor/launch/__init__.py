@@ -1,0 +1,1 @@
+"""`dnmpc up`: the processes of a run, started and stopped compose-style."""

@@ -1,0 +1,1 @@
+"""After a run: summary.json, run figures and page, design figures."""

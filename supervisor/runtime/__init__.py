@@ -1,0 +1,1 @@
+"""The run as it happens: run loop, plants, network emulator, faults, liveliness, recorder."""

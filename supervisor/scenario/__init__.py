@@ -1,0 +1,1 @@
+"""Scenario files: the schema, loading, and the per-process configurations they resolve to."""
