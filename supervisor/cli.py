@@ -198,12 +198,10 @@ def supervisor_cmd(
     rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
-    import os
     import shutil
     from pathlib import Path
 
-    from supervisor.reports.summary import write_summary
-    from supervisor.runtime import loop as sup_run
+    from supervisor.runtime import loop
     from supervisor.scenario.fleet_config import supervisor_config
 
     _logging()
@@ -212,11 +210,9 @@ def supervisor_cmd(
     cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
     Path(out).mkdir(parents=True, exist_ok=True)  # the run keeps what it ran: `dnmpc report` recomputes from it
     shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
-    core = sup_run.main(cfg)
-    s = write_summary(Path(out), sc, seed, str(clock), core, [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
-    print(f"run {sc.name}: {s['sim_time_s']:.1f} s simulated in {s['wall_time_s']:.1f} s, min separation "
-          f"{s['min_separation']:.2f} (R_min {s['r_min']}), collisions {s['collisions']}, packets {s['packets']}",
-          file=sys.stderr)
+    code = loop.main(cfg)
+    if code:
+        raise typer.Exit(code)
 
 
 @app.command("agent")

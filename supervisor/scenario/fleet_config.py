@@ -13,7 +13,7 @@ from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
 from agents.reference import WaypointPath
 from bus.clock import LocalClock
-from supervisor.runtime.loop import PlantSpec, SupervisorConfig
+from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
 from supervisor.scenario.schema import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
 
@@ -107,4 +107,4 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
                             record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf,
-                            through_router=through_router, faults=tuple(sc.faults))
+                            through_router=through_router, faults=tuple(sc.faults), scenario=sc)

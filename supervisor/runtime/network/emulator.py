@@ -1,0 +1,64 @@
+"""The network emulator: each plan carried along every graph edge from its sender with a delay and a
+fate sampled per directed link [5.23], held until its release time, then delivered."""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from collections.abc import Iterator
+
+import numpy as np
+
+from bus.packet import PacketError, decode_packet
+from supervisor.runtime.network.link_model import Fate, LinkModel
+from supervisor.runtime.recorder import Recorder
+
+log = logging.getLogger("dnmpc.supervisor")
+
+
+class Emulator:
+    def __init__(self, receivers: dict[int, list[int]], links: dict[tuple[int, int], LinkModel], seed: int,
+                 rec: Recorder):
+        self.receivers, self.links, self.rec = receivers, links, rec
+        # One random stream per link: the plans of one step arrive in whatever order the agents finish,
+        # and a shared stream would hand out delays by that race.
+        self.rng = {(a, b): np.random.default_rng([seed, 1, a, b]) for a, b in links}
+        self.state = {k: {} for k in links}  # burst-loss state of every link
+        self.pending: list[tuple[float, int, int, int, bytes]] = []  # (release, sender, seq, receiver, packet)
+        self.seq = 0
+        self.stats = {"sent": 0, "delivered": 0, "lost_threshold": 0, "lost_random": 0, "lost_link": 0,
+                      "rejected": 0, "lost_down": 0}  # lost_down: due while the receiving agent was down
+        self.delays: list[float] = []
+
+    def carry(self, sender: int, data: bytes, t: float) -> None:
+        """A plan along every edge from its sender: a delay and fate per directed link [5.23]."""
+        self.stats["sent"] += 1
+        try:  # validated here too: a malformed packet is counted, never carried
+            pkt = decode_packet(data)
+        except PacketError as exc:
+            self.stats["rejected"] += 1
+            log.warning("supervisor: packet of agent %d rejected: %s", sender, exc)
+            return
+        plans = 1 + (pkt.relay is not None)
+        for dst in self.receivers.get(sender, []):
+            link = (sender, dst)
+            fate, delay = self.links[link].sample(self.rng[link], t, self.state[link])
+            self.stats[str(fate)] += 1
+            self.rec.event("packet", t=t, src=sender, dst=dst, fate=str(fate), delay=delay, bytes=len(data),
+                           plans=plans, np=pkt.plan.np, n=pkt.plan.n)
+            if fate is Fate.delivered:
+                self.delays.append(delay)
+                self.seq += 1
+                heapq.heappush(self.pending, (t + delay, sender, self.seq, dst, data))  # ties: by sender
+
+    def release(self, t: float, down: set[int]) -> Iterator[tuple[int, bytes]]:
+        """Deliveries due by t, in order of release time; those due to a down agent are counted lost."""
+        while self.pending and self.pending[0][0] <= t + 1e-12:
+            _, _, _, dst, data = heapq.heappop(self.pending)
+            if dst in down:
+                self.stats["lost_down"] += 1
+                continue
+            yield dst, data
+
+    def lost(self) -> int:
+        return self.stats["lost_threshold"] + self.stats["lost_random"] + self.stats["lost_link"]
