@@ -5,8 +5,9 @@ estimate the clock offset (lockstep: from the measurement, which is the
 beacon; wall clock: from the supervisor's beacons, bus/clock.py), take the
 deliveries it announces, hand them to the agent, step it, publish the
 compressed plan, then the control. Without a measurement for ``silence_s``
-the agent falls back to a safe stop (thrust off) and says so, until
-measurements return.
+the agent falls back to a safe stop (thrust off) and says so (bus/events.py);
+if the supervisor's liveliness token is gone too, it exits with
+EXIT_SUPERVISOR_LOST, else it waits and resumes when measurements return.
 """
 
 from __future__ import annotations
@@ -19,13 +20,24 @@ import time
 import numpy as np
 
 from agents.agent import Agent, AgentConfig
+from bus import events
 from bus.clock import OffsetEstimator
 from bus.codecs import codec_from_spec
 from bus.keys import RunKeys
-from bus.messages import SUPERVISOR_LOST, Control, MessageError, decode_beacon, decode_measurement, encode_control
+from bus.messages import (
+    SUPERVISOR_LOST,
+    Control,
+    Measurement,
+    MessageError,
+    decode_beacon,
+    decode_measurement,
+    encode_control,
+)
 from bus.session import Inbox, connector, open_session, publisher
 
 log = logging.getLogger("dnmpc.agent")
+
+EXIT_SUPERVISOR_LOST = 3  # fell silent and its liveliness token is gone: nobody will stop us
 
 
 def process_age_s() -> float:
@@ -39,87 +51,124 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def main(cfg: AgentConfig) -> int:
-    keys = RunKeys(cfg.run)
-    agent = Agent(cfg)
-    # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
-    warm = np.zeros((cfg.Np + 1, cfg.model.nz))
-    codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), warm)
-    with open_session(connector(cfg.endpoint)) as session:
-        measurements = Inbox(session, keys.measure(cfg.id))
-        deliveries = Inbox(session, keys.deliver(cfg.id))
-        plan_pub = publisher(session, keys.plan(cfg.id))
-        control_pub = publisher(session, keys.control(cfg.id))
-        estimator = OffsetEstimator()
-        wall: dict[str, float] = {}  # epoch and rtf of the beacons (wall clock only)
+class _Process:
+    """The agent's Zenoh side: its subscriptions, publishers, clock estimate and supervisor watch."""
 
-        def read_clock() -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
-            return cfg.clock.at((time.time() - wall["epoch"]) * wall["rtf"])
+    def __init__(self, cfg: AgentConfig, session):
+        self.cfg, self.agent = cfg, Agent(cfg)
+        keys = RunKeys(cfg.run)
+        self.measurements = Inbox(session, keys.measure(cfg.id))
+        self.deliveries = Inbox(session, keys.deliver(cfg.id))
+        self.plan_pub = publisher(session, keys.plan(cfg.id))
+        self.control_pub = publisher(session, keys.control(cfg.id))
+        self.estimator = OffsetEstimator()
+        self.wall: dict[str, float] = {}  # epoch and rtf of the beacons (wall clock only)
+        self.supervisor_seen = self.supervisor_up = False
+        self.subs = [session.declare_subscriber(keys.clock(), self._on_beacon),
+                     session.liveliness().declare_subscriber(keys.alive("supervisor"), self._on_supervisor,
+                                                             history=True)]
+        self.token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
+        self.last = (0, 0.0)  # step and reference time of the last measurement
 
-        def on_beacon(sample) -> None:  # read on arrival: the estimate is late by the beacon's transit only
-            try:
-                b = decode_beacon(sample.payload.to_bytes())
-            except MessageError as exc:
-                agent.counts["bad_beacons"] += 1
-                log.warning("agent %d: beacon rejected: %s", cfg.id, exc)
-                return
-            wall.update(epoch=b.epoch, rtf=b.rtf)
-            estimator.add(read_clock(), b.t_ref)
+    def _read_clock(self) -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
+        return self.cfg.clock.at((time.time() - self.wall["epoch"]) * self.wall["rtf"])
 
-        beacons = session.declare_subscriber(keys.clock(), on_beacon)
-        token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
-        log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
-        safe = cfg.model.safe_input()
-        silent, last_step = False, 0
+    def _on_beacon(self, sample) -> None:  # read on arrival: the estimate is late by the beacon's transit only
+        try:
+            b = decode_beacon(sample.payload.to_bytes())
+        except MessageError as exc:
+            self.agent.counts["bad_beacons"] += 1
+            log.warning("agent %d: beacon rejected: %s", self.cfg.id, exc)
+            return
+        self.wall.update(epoch=b.epoch, rtf=b.rtf)
+        self.estimator.add(self._read_clock(), b.t_ref)
+
+    def _on_supervisor(self, sample) -> None:
+        self.supervisor_up = str(sample.kind) == "SampleKind.PUT"
+        self.supervisor_seen |= self.supervisor_up
+
+    def safe_stop(self) -> bool:
+        """No measurement for silence_s: thrust off, said once; True when the supervisor is gone too."""
+        cfg, a = self.cfg, self.agent
+        gone = self.supervisor_seen and not self.supervisor_up
+        log.error("agent %d: no measurement for %.0f s: supervisor %s; safe stop (thrust off)%s", cfg.id,
+                  cfg.silence_s, "gone" if gone else "silent", ", exiting" if gone else " until it returns")
+        a.counts["supervisor_timeouts"] += 1
+        events.emit(events.SafeStop(id=cfg.id, t=self.last[1], supervisor_gone=gone))
+        self.control_pub.put(encode_control(Control(step=self.last[0], u=tuple(cfg.model.safe_input()),
+                                                    source=SUPERVISOR_LOST, solve_ms=0.0, cost=float("nan"),
+                                                    offset_estimate=a.offset)))
+        return gone
+
+    def answer(self, m: Measurement) -> None:
+        """One sampling instant: clock offset, deliveries, the agent's step, its plan and control out."""
+        cfg, a = self.cfg, self.agent
+        self.last = (m.step, m.t_ref)
+        if self.wall and self.estimator.estimate is not None:  # our clock, less the offset the beacons give
+            a.offset = self.estimator.estimate
+            now = self._read_clock() - a.offset
+        else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
+            a.offset = cfg.clock.at(m.t_ref) - m.t_ref
+            now = m.t_ref
+        for _ in range(m.n_deliveries):  # lockstep: what is due is announced
+            d = self.deliveries.get(timeout=cfg.silence_s)
+            if d is None:
+                a.counts["missing_deliveries"] += 1
+                break
+            a.receive(d[1], now)
+        for d in self.deliveries.drain():  # wall clock: nothing is announced, take what has arrived
+            a.receive(d[1], now)
+        control, packet = a.step(now, np.asarray(m.x))
+        if a.seq == 1:
+            events.emit(events.FirstSolve(id=cfg.id, age_s=process_age_s(), rss_mb=peak_rss_mb()))
+        self.plan_pub.put(packet)
+        self.control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+
+    def next_measurement(self) -> Measurement | None:
+        """The newest measurement (wall clock, fallen behind: the others are skipped), or None on silence."""
+        item = self.measurements.get(timeout=self.cfg.silence_s)
+        if item is None:
+            return None
+        newer = self.measurements.drain()
+        if newer:
+            self.agent.counts["skipped_measurements"] += len(newer)
+            item = newer[-1]
+        try:
+            return decode_measurement(item[1])
+        except MessageError as exc:
+            self.agent.counts["bad_measurements"] += 1
+            log.warning("agent %d: measurement rejected: %s", self.cfg.id, exc)
+            return self.next_measurement()
+
+    def run(self) -> int:
+        silent = False
         while True:
-            item = measurements.get(timeout=cfg.silence_s)
-            if item is None:
-                if not silent:  # once per silence; the supervisor applies it if it comes back
-                    log.error("agent %d: no measurement for %.0f s: supervisor lost; safe stop (thrust off) "
-                              "until it returns", cfg.id, cfg.silence_s)
-                    agent.counts["supervisor_timeouts"] += 1
-                    control_pub.put(encode_control(Control(step=last_step, u=tuple(safe), source=SUPERVISOR_LOST,
-                                                           solve_ms=0.0, cost=float("nan"),
-                                                           offset_estimate=agent.offset)))
+            m = self.next_measurement()
+            if m is None:  # said once per silence; the supervisor applies it if it comes back
+                if self.safe_stop() if not silent else (self.supervisor_seen and not self.supervisor_up):
+                    return EXIT_SUPERVISOR_LOST
                 silent = True
                 continue
             if silent:
-                log.info("agent %d: measurements again: resuming", cfg.id)
+                log.info("agent %d: measurements again: resuming", self.cfg.id)
                 silent = False
-            newer = measurements.drain()
-            if newer:  # wall clock, fallen behind: answer the newest measurement only
-                agent.counts["skipped_measurements"] += len(newer)
-                item = newer[-1]
-            try:
-                m = decode_measurement(item[1])
-            except MessageError as exc:
-                agent.counts["bad_measurements"] += 1
-                log.warning("agent %d: measurement rejected: %s", cfg.id, exc)
-                continue
             if m.stop:
-                break
-            last_step = m.step
-            if wall and estimator.estimate is not None:  # our clock, less the offset the beacons give
-                agent.offset = estimator.estimate
-                now = read_clock() - agent.offset
-            else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
-                agent.offset = cfg.clock.at(m.t_ref) - m.t_ref
-                now = m.t_ref
-            for _ in range(m.n_deliveries):  # lockstep: what is due is announced
-                d = deliveries.get(timeout=cfg.silence_s)
-                if d is None:
-                    agent.counts["missing_deliveries"] += 1
-                    break
-                agent.receive(d[1], now)
-            for d in deliveries.drain():  # wall clock: nothing is announced, take what has arrived
-                agent.receive(d[1], now)
-            control, packet = agent.step(now, np.asarray(m.x))
-            if agent.seq == 1:  # `dnmpc bench agent` reads this line
-                log.info("agent %d first solve %.2f s after process start, peak RSS %.0f MB",
-                         cfg.id, process_age_s(), peak_rss_mb())
-            plan_pub.put(packet)
-            control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
-        beacons.undeclare()
-        token.undeclare()
-    log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())
-    return 0
+                return 0
+            self.answer(m)
+
+
+def main(cfg: AgentConfig) -> int:
+    # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
+    codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), np.zeros((cfg.Np + 1, cfg.model.nz)))
+    with open_session(connector(cfg.endpoint)) as session:
+        proc = _Process(cfg, session)
+        log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
+        code = proc.run()
+        for sub in proc.subs:
+            sub.undeclare()
+        proc.token.undeclare()
+    counts = dict(proc.agent.counts)
+    log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, counts, peak_rss_mb())
+    if code == 0:
+        events.emit(events.Done(id=cfg.id, counts=counts, rss_mb=peak_rss_mb()))
+    return code

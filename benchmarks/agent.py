@@ -4,12 +4,14 @@ Runs the triangle for a few simulated seconds with `dnmpc up` (three agent
 processes) once per codec and reads each agent's log: the time from its OS
 process start to its first solve (imports, Zenoh session, solver build,
 ready handshake) and its peak resident memory. The nn codec imports torch
-in the agent, the cheb codec does not: the baseline in the same run.
+in the agent, the cheb codec does not: the baseline in the same run. Each
+agent reports both on its control channel (bus/events.py); `dnmpc up`
+keeps them with the agent's process in summary.json.
 """
 
 from __future__ import annotations
 
-import re
+import json
 import subprocess
 import sys
 import tempfile
@@ -19,8 +21,6 @@ import numpy as np
 
 CODECS = ("nn:8", "nnlm:8", "cheb:8")
 DURATION_S = 3.0
-_FIRST = re.compile(r"agent (\d+) first solve ([\d.]+) s after process start, peak RSS (\d+) MB")
-_DONE = re.compile(r"agent (\d+) done: .*, peak RSS (\d+) MB")
 
 
 def run_codec(codec: str) -> dict:
@@ -34,10 +34,12 @@ def run_codec(codec: str) -> dict:
         r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(scenario), "--duration",
                             str(DURATION_S), "--out", str(Path(tmp) / "run")], capture_output=True, text=True,
                            timeout=600)
-    if r.returncode != 0:
-        raise RuntimeError(f"bench agent: the run with {codec} failed: {r.stderr[-500:]}")
-    first = [float(m.group(2)) for m in _FIRST.finditer(r.stderr)]
-    peak = [float(m.group(2)) for m in _DONE.finditer(r.stderr)]
+        if r.returncode != 0:
+            raise RuntimeError(f"bench agent: the run with {codec} failed: {r.stderr[-500:]}")
+        agents = [p for p in json.loads((Path(tmp) / "run" / "summary.json").read_text())["processes"]
+                  if p["role"] == "agent"]
+    first = [p["first_solve_s"] for p in agents]
+    peak = [p["peak_rss_mb"] for p in agents]
     return {"codec": codec, "agents": len(first), "first_solve_s": {"max": max(first), "mean": float(np.mean(first))},
             "peak_rss_mb": {"max": max(peak), "mean": float(np.mean(peak))}}
 

@@ -13,3 +13,29 @@ def scenario_variant(tmp_path: Path, source: str, old: str, new: str, name: str 
     path = tmp_path / name
     path.write_text(text.replace(old, new))
     return path
+
+
+def lean(tmp_path: Path, source: str, name: str | None = None) -> Path:
+    """A shipped scenario on nnlm:8 instead of nn:8: the same network trained without torch, for
+    fleet tests where the codec is not under test (an nn agent spends 2.8 s importing torch)."""
+    return scenario_variant(tmp_path, source, 'codec = "nn:8"', 'codec = "nnlm:8"', name or Path(source).name)
+
+
+def line_fleet(tmp_path: Path, n: int, codec: str = "nnlm:8", extra: str = "") -> Path:
+    """v5's settings with ``n`` AUVs in a column behind the leader (15 apart on its 45-degree heading),
+    each receiving from the ones beside it: a fleet of any size for the launcher's tests. ``extra``:
+    top-level TOML lines (e.g. supervisor_timeout = 1.0)."""
+    text = Path("scenarios/v5.toml").read_text()
+    head, rest = text.split("[[agents]]", 1)
+    tail = rest[rest.index("[network]"):]
+    head = head.replace('name = "v5"', f'name = "line{n}"').replace('codec = "nn:8"', f'codec = "{codec}"\n{extra}')
+    agents = []
+    for k in range(n):
+        x = y = -10.6066 * k
+        role = 'role = "leader"\n' if k == 0 else ""
+        agents.append(f"[[agents]]\nid = {k + 1}\n{role}slot = [{x}, {y}]\n"
+                      f"x0 = [{x}, {y}, 0.7853981634, 1.414213562, 1.414213562, 0.0]\n")
+    graph = "[graph]\nundirected = [" + ", ".join(f"[{k}, {k + 1}]" for k in range(1, n)) + "]\n\n"
+    path = tmp_path / f"line{n}.toml"
+    path.write_text(head + "\n".join(agents) + "\n" + graph + tail)
+    return path

@@ -43,14 +43,3 @@ def test_exit_codes_of_commands_reach_the_shell(tmp_path):
     assert r.returncode == 1 and "no such agent" in r.stderr
     r = dnmpc("up", "scenarios/oscillator.toml")
     assert r.returncode == 1 and "single-system scenario" in r.stderr
-
-
-def test_progress_lines_parse_into_the_bar():
-    """The launcher reads exactly what the supervisor writes (one format, two ends)."""
-    from supervisor.launch.launcher import parse_progress
-    from supervisor.runtime.loop import PROGRESS_FORMAT
-
-    line = "[supervisor] " + PROGRESS_FORMAT % (12.5, 60.0, 4.25, 11.75, 3, 300)
-    assert parse_progress(line) == {"t": 12.5, "total": 60.0, "rtf": 4.25, "min_separation": 11.75,
-                                    "lost": 3, "packets": 300}
-    assert parse_progress("[agent 1] agent 1 ready (pid 12)") is None

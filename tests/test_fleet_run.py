@@ -14,10 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.process import EXIT_SUPERVISOR_LOST
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.schema import load_any
-from tests.helpers import scenario_variant
+from tests.helpers import lean, line_fleet, scenario_variant
 
+pytestmark = pytest.mark.integration
+V5 = pytest.mark.xdist_group("v5")  # under xdist, one worker runs v5_run once for every test that uses it
 RUN_TIMEOUT_S = 300
 
 
@@ -27,13 +30,24 @@ def up(scenario: str, out: Path, duration: float) -> subprocess.CompletedProcess
 
 
 @pytest.fixture(scope="module")
-def v5_run(tmp_path_factory):
+def v5(tmp_path_factory) -> Path:
+    return lean(tmp_path_factory.mktemp("scenario"), "scenarios/v5.toml")
+
+
+@pytest.fixture(scope="module")
+def v5_run(tmp_path_factory, v5):
     out = tmp_path_factory.mktemp("v5")
-    r = up("scenarios/v5.toml", out, 3.0)
+    r = up(str(v5), out, 3.0)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, json.loads((out / "summary.json").read_text()), read_events(out / "events.jsonl")
 
 
+@pytest.fixture
+def triangle(tmp_path) -> Path:
+    return lean(tmp_path, "scenarios/triangle.toml")
+
+
+@V5
 def test_packets_flow_only_along_graph_edges(v5_run):
     out, summary, events = v5_run
     sc = load_any("scenarios/v5.toml")
@@ -43,6 +57,7 @@ def test_packets_flow_only_along_graph_edges(v5_run):
     assert (4, 2) not in seen and (2, 4) in seen
 
 
+@V5
 def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
     out, s, _ = v5_run
     margins = json.loads((out / "small_gain.json").read_text())
@@ -59,9 +74,10 @@ def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
     assert "small_gain.png" in (out / "index.html").read_text()
 
 
-def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_run, tmp_path):
+@V5
+def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_run, v5, tmp_path):
     out, s, _ = v5_run
-    assert (out / "scenario.toml").read_text() == open("scenarios/v5.toml").read()  # what ran is kept
+    assert (out / "scenario.toml").read_text() == v5.read_text()  # what ran is kept
     copy = tmp_path / "run"
     shutil.copytree(out, copy)
     spoiled = {**s, "formation_error": None, "small_gain": None, "compression": {"max_error": 0.5}, "faults": []}
@@ -78,6 +94,7 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
     assert again["packets"] == s["packets"] and (copy / "small_gain.png").exists()
 
 
+@V5
 def test_summary_contract_and_processes(v5_run):
     _, s, _ = v5_run
     for key in ("scenario", "seed", "clock", "n_agents", "sim_time_s", "wall_time_s", "min_separation", "r_min",
@@ -87,7 +104,7 @@ def test_summary_contract_and_processes(v5_run):
     pids = [p["pid"] for p in s["processes"]]
     assert len(pids) == 6 and len(set(pids)) == 6 and os.getpid() not in pids
     assert sorted(p["id"] for p in s["processes"] if p["role"] == "agent") == [1, 2, 3, 4, 5]
-    assert all(p["exit_code"] == 0 for p in s["processes"])
+    assert all(p["exit_code"] == 0 for p in s["processes"]) and s["complete"] is True
     # Delays are what the scenario asked for: U(0.1, 0.6) s, all below Delta_bar = 1.67 s.
     assert 0.1 <= s["delay_s"]["p50"] <= 0.6 and s["delay_s"]["max"] <= 0.6
     assert s["packets"]["delivered"] > 0 and s["packets"]["lost_threshold"] == 0
@@ -97,8 +114,8 @@ def test_summary_contract_and_processes(v5_run):
             os.kill(pid, 0)
 
 
-def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
-    scenario = scenario_variant(tmp_path, "scenarios/triangle.toml",
+def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path, triangle):
+    scenario = scenario_variant(tmp_path, str(triangle),
                                 'delay = { dist = "uniform", low = 0.1, high = 0.6 }',
                                 'delay = { dist = "uniform", low = 2.0, high = 3.0 }')
     r = up(str(scenario), tmp_path / "run", 3.0)
@@ -109,9 +126,9 @@ def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
     assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
 
 
-def test_killing_an_agent_stops_the_run(tmp_path):
+def test_killing_an_agent_stops_the_run(tmp_path, triangle):
     """The launcher notices a dead agent, stops every process and exits non-zero."""
-    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml",
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", str(triangle),
                              "--duration", "120", "--out", str(tmp_path)], stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + RUN_TIMEOUT_S
@@ -128,10 +145,10 @@ def test_killing_an_agent_stops_the_run(tmp_path):
     assert "dnmpc up: agent 2 exited with code -9; stopping the run" in err
 
 
-def test_asymmetric_per_link_delays_and_random_loss(tmp_path):
+def test_asymmetric_per_link_delays_and_random_loss(tmp_path, triangle):
     """1 -> 2 slow, 2 -> 1 fast, 3 -> 1 lossy: each link gets what the scenario says."""
     scenario = scenario_variant(
-        tmp_path, "scenarios/triangle.toml", "[uncertainty]",
+        tmp_path, str(triangle), "[uncertainty]",
         """[[network.links]]
 from = 1
 to = 2
@@ -161,42 +178,42 @@ loss = 0.5
 
 
 def test_heterogeneous_agents_sample_on_their_own_periods(tmp_path):
-    r = up("scenarios/hetero.toml", tmp_path, 2.0)
+    r = up(str(lean(tmp_path, "scenarios/hetero.toml")), tmp_path / "run", 2.0)
     assert r.returncode == 0, r.stderr[-3000:]
-    ev = read_events(tmp_path / "events.jsonl")
+    ev = read_events(tmp_path / "run" / "events.jsonl")
     solves = {i: sum(1 for e in ev if e["ev"] == "control" and e["id"] == i) for i in (1, 2, 3)}
     assert solves == {1: 20, 2: 10, 3: 40}  # 2 s at T = 0.1, 0.2 and 0.05
-    s = json.loads((tmp_path / "summary.json").read_text())
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["solver_failures"] == 0 and s["collisions"] == 0
     # The unicycle's plans (T = 0.05, 41 samples) and the slow AUV's (T = 0.2, 11) reach the others.
     sizes = {e["src"]: e["np"] for e in ev if e["ev"] == "packet"}
     assert sizes == {1: 21, 2: 11, 3: 41}
 
 
-def test_agents_sample_on_their_own_clocks_and_estimate_offsets(tmp_path):
+def test_agents_sample_on_their_own_clocks_and_estimate_offsets(tmp_path, triangle):
     """triangle.toml: agent 2's clock leads by 0.73 s and runs 2e-4 fast, agent 3's lags by 1.21 s."""
-    r = up("scenarios/triangle.toml", tmp_path, 2.0)
+    r = up(str(triangle), tmp_path / "run", 2.0)
     assert r.returncode == 0, r.stderr[-3000:]
     sc = load_any("scenarios/triangle.toml")
-    ev = read_events(tmp_path / "events.jsonl")
+    ev = read_events(tmp_path / "run" / "events.jsonl")
     h = 0.01  # the supervisor's plant step: instants fall on its grid
     for a in sc.agents:
         got = [e["t"] for e in ev if e["ev"] == "control" and e["id"] == a.id][:5]
         k0 = int(np.ceil(a.clock.offset / 0.1 - 1e-9))
         want = [round(((k0 + k) * 0.1 - a.clock.offset) / (1 + a.clock.drift) / h) * h for k in range(5)]
         np.testing.assert_allclose(got, want, atol=1e-9)
-    s = json.loads((tmp_path / "summary.json").read_text())
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
     # Lockstep hands each agent its beacon without delay: the estimate is exact to rounding.
     assert s["clock_sync"]["offset_error_max"] <= 1e-9
     assert s["packets"]["delivered"] > 0 and s["solver_failures"] == 0
 
 
-def test_wall_clock_mode_paces_simulated_time(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--clock", "wall",
-                        "--rtf", "2", "--duration", "3", "--out", str(tmp_path)], capture_output=True, text=True,
-                       timeout=RUN_TIMEOUT_S)
+def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(triangle), "--clock", "wall",
+                        "--rtf", "2", "--duration", "3", "--out", str(tmp_path / "run")], capture_output=True,
+                       text=True, timeout=RUN_TIMEOUT_S)
     assert r.returncode == 0, r.stderr[-3000:]
-    s = json.loads((tmp_path / "summary.json").read_text())
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["clock"] == "wall"
     # Paced: 3 simulated seconds at twice real time cannot take less than 1.5 s of wall time.
     assert s["wall_time_s"] >= 1.5
@@ -226,13 +243,12 @@ seconds = 3.0
 """
 
 
-def test_scheduled_kill_restart_and_supervisor_stall(tmp_path):
+def test_scheduled_kill_restart_and_supervisor_stall(tmp_path, triangle):
     """Agent 3 is SIGKILLed at 3 s and started again at 6 s; the supervisor stalls at 8 s for longer
     than the agents' timeout. The fleet stays apart, the summary records it all."""
-    scenario = scenario_variant(tmp_path, "scenarios/triangle.toml", "[uncertainty]",
-                                FAULTS + "\n[uncertainty]")
-    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nn:8"', 'codec = "nn:8"\nsupervisor_timeout = 1.5',
-                                name="faults.toml")
+    scenario = scenario_variant(tmp_path, str(triangle), "[uncertainty]", FAULTS + "\n[uncertainty]")
+    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nnlm:8"',
+                                'codec = "nnlm:8"\nsupervisor_timeout = 1.5', name="faults.toml")
     r = up(str(scenario), tmp_path / "run", 10.0)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
@@ -255,34 +271,52 @@ def test_scheduled_kill_restart_and_supervisor_stall(tmp_path):
     stall = next(f for f in s["faults"] if f["action"] == "stall_supervisor")
     assert stall["t"] == pytest.approx(8.0) and stall["seconds"] == 3.0
     said = {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"}
-    assert said == {1, 2, 3}  # every agent fell back and said so
+    assert said == {1, 2, 3}  # every agent fell back and said so, and came back: all exit 0 at the end
+    assert all(p["exit_code"] == 0 for p in s["processes"] if p["pid"] != kill["pid"]) and s["complete"] is True
     assert s["sim_time_s"] == pytest.approx(10.0) and s["solver_failures"] <= 0.01 * s["solves"]
 
 
 def test_killed_supervisor_leaves_an_incomplete_summary_and_agents_fall_back(tmp_path):
+    """A scheduled SIGKILL of the supervisor: one line says so; the agents fall back, say so and exit
+    with EXIT_SUPERVISOR_LOST by themselves (`dnmpc up` does not stop them); the log is intact."""
     scenario = scenario_variant(tmp_path, "scenarios/triangle.toml", "[uncertainty]",
                                 '[[faults]]\nt = 2.0\naction = "kill_supervisor"\n\n[uncertainty]')
     scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nn:8"', 'codec = "cheb:8"\nsupervisor_timeout = 1.0',
                                 name="killed.toml")
     r = up(str(scenario), tmp_path / "run", 5.0)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 0, r.stderr[-3000:]  # the schedule asked for it
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["complete"] is False and s["sim_time_s"] == pytest.approx(2.0)
     sup = next(p for p in s["processes"] if p["role"] == "supervisor")
     assert sup["exit_code"] == -signal.SIGKILL
+    said = [line for line in r.stderr.splitlines() if line.startswith("dnmpc up: supervisor")]
+    assert len(said) == 1 and "exit code -9" in said[0]
+    assert [p["exit_code"] for p in s["processes"] if p["role"] == "agent"] == [EXIT_SUPERVISOR_LOST] * 3
+    assert "ignored SIGINT" not in r.stderr
     assert {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"} == {1, 2, 3}
     events = read_events(tmp_path / "run" / "events.jsonl")  # the log up to the kill survives
     assert max(e["t"] for e in events if e["ev"] == "state") == pytest.approx(2.0, abs=0.1)
 
 
-def test_lockstep_runs_are_reproducible_from_the_seed(v5_run, tmp_path):
+@V5
+def test_lockstep_runs_are_reproducible_from_the_seed(v5_run, v5, tmp_path):
     """The same scenario and seed again: the same plants to the last bit and the same packet fates,
     whatever order the five agents' plans reached the supervisor in."""
     _, _, first = v5_run
-    r = up("scenarios/v5.toml", tmp_path, 3.0)
+    r = up(str(v5), tmp_path, 3.0)
     assert r.returncode == 0, r.stderr[-3000:]
     again = read_events(tmp_path / "events.jsonl")
     states = lambda ev: [e["x"] for e in ev if e["ev"] == "state"]  # noqa: E731
     fates = lambda ev: sorted((e["t"], e["src"], e["dst"], e["fate"], e["delay"]) for e in ev if e["ev"] == "packet")  # noqa: E731
     assert len(states(first)) == 31 and states(again) == states(first)
     assert fates(again) == fates(first)
+
+
+def test_ten_agents_end_with_exit_0_and_a_complete_summary(tmp_path):
+    """Every agent exits 0 after the stop message, `dnmpc up` waits for the supervisor's summary."""
+    r = up(str(line_fleet(tmp_path, 10)), tmp_path / "run", 1.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["complete"] is True and s["n_agents"] == 10 and s["solves"] == 10 * 10
+    assert [p["exit_code"] for p in s["processes"]] == [0] * 11
+    assert "stopping the run" not in r.stderr

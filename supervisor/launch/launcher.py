@@ -1,16 +1,18 @@
 """`dnmpc up`: the supervisor and one OS process per agent, compose-style.
 
-Children are started with subprocess (never fork after Zenoh or torch load),
-their output is prefixed line by line, a dead child stops the whole run, and
-Ctrl-C stops everything cleanly: SIGINT first, SIGKILL after a grace period.
+Children are started with subprocess (never fork after Zenoh or torch load).
+Each child's stderr is its log, prefixed line by line and never parsed; its
+stdout is its control channel, typed events (bus/events.py) that the
+launcher acts on: progress, scheduled kills and restarts, safe stops, the
+summary written. An agent's exit 0 (after the supervisor's stop message) is
+normal; any other exit not asked by the schedule stops the run. Ctrl-C
+stops everything: SIGINT first, SIGKILL after STOP_GRACE_S.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import queue
-import re
 import signal
 import subprocess
 import sys
@@ -18,233 +20,189 @@ import threading
 import time
 from pathlib import Path
 
+from bus import events
 from bus.session import free_endpoint
+from supervisor.launch.progress import ProgressBar
 from supervisor.reports.report import write_report
+from supervisor.reports.summary import finish_summary
 
-GRACE_S = 10.0
-_PROGRESS = re.compile(r"progress t ([\d.]+) / ([\d.]+) s  real-time factor ([\d.]+)  min separation ([\d.]+|inf)"
-                       r"  packets lost (\d+) / (\d+)")
-
-
-def parse_progress(line: str) -> dict | None:
-    """The numbers of a supervisor progress line (run.PROGRESS_FORMAT), or None."""
-    m = _PROGRESS.search(line)
-    if m is None:
-        return None
-    t, total, rtf, sep, lost, sent = m.groups()
-    return {"t": float(t), "total": float(total), "rtf": float(rtf), "min_separation": float(sep),
-            "lost": int(lost), "packets": int(sent)}
-
-
-class _Bar:
-    """A rich progress bar on a terminal; elsewhere (CI, pipes) the plain lines pass through."""
-
-    def __init__(self):
-        self.progress = None
-        if sys.stderr.isatty():
-            from rich.progress import BarColumn, Progress, TextColumn
-
-            self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                     TextColumn("{task.fields[info]}"), transient=False)
-            self.task = self.progress.add_task("simulated", total=1.0, info="starting")
-            self.progress.start()
-
-    def show(self, prefix: str, line: str) -> None:
-        if self.progress is None:
-            sys.stderr.write(f"{prefix} {line}")
-            return
-        p = parse_progress(line)
-        if p is None:  # logs print above the bar; "[agent 1]" is not rich markup
-            self.progress.console.print(f"{prefix} {line.rstrip()}", markup=False, highlight=False)
-            return
-        self.progress.update(self.task, completed=p["t"], total=p["total"],
-                             info=f"t {p['t']:.1f}/{p['total']:.0f} s  x{p['rtf']:.2f} real time  "
-                                  f"min sep {p['min_separation']:.2f}  lost {p['lost']}/{p['packets']}")
-
-    def stop(self) -> None:
-        if self.progress is not None:
-            self.progress.stop()
-
-
-_FAULT = re.compile(r"fault (kill|restart) agent (\d+) at t ([\d.]+) s")  # run.FAULT_FORMAT
-_SUPERVISOR_KILLED = "fault: killing the supervisor"
-_AGENT_SAFE_STOP = re.compile(r"agent (\d+): no measurement for .* safe stop")
-_AT_T = re.compile(r"at t ([\d.]+) s")  # the simulated time of a supervisor's fault line
+STOP_GRACE_S = 2.0  # every process handles SIGINT within this
+AGENTS_STOP_S = 10.0  # after the supervisor's stop message, for the agents to exit by themselves
 
 
 class _Fleet:
-    """The run's processes: the current one per role and id, every one ever started, and what the
-    fault schedule asked for (pumped from the supervisor's output, done by the main loop)."""
+    """The run's processes: the current one per role and id, every one ever started, and the events
+    of their control channels, pumped by one thread per stream, acted on by the main loop."""
 
-    def __init__(self, roles: dict[tuple[str, int], list[str]], bar: _Bar):
+    def __init__(self, roles: dict[tuple[str, int], list[str]], bar: ProgressBar):
         self.roles, self.bar = roles, bar
         self.env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.current: dict[tuple[str, int], subprocess.Popen] = {}
         self.started: list[tuple[str, int, subprocess.Popen]] = []
         self.threads: list[threading.Thread] = []
-        self.requests: queue.Queue = queue.Queue()
+        self.events: queue.SimpleQueue = queue.SimpleQueue()
         self.killed: set[int] = set()  # pids killed by the schedule: not failures
         self.actions: list[dict] = []  # what the launcher did, with pids
         self.safe_stops: list[dict] = []  # agents that said the supervisor fell silent
-        self.supervisor_killed = False
-        self.last_t = 0.0  # the latest simulated time the supervisor reported
+        self.supervisor_killed = False  # scheduled: the supervisor said it kills itself
+        self.measured: dict[int, dict] = {}  # pid -> an agent's first solve time and peak memory, as it said
         for key in roles:
             self.start(key)
 
     def start(self, key: tuple[str, int]) -> subprocess.Popen:
         role, i = key
-        p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env=self.env)
         prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
-        t = threading.Thread(target=self._pump, args=(p, prefix, role), daemon=True)
-        t.start()
+        for target in (self._pump_events, self._pump_log):
+            t = threading.Thread(target=target, args=(p, prefix), daemon=True)
+            t.start()
+            self.threads.append(t)
         self.current[key] = p
         self.started.append((role, i, p))
-        self.threads.append(t)
         return p
 
-    def _pump(self, proc: subprocess.Popen, prefix: str, role: str) -> None:
-        for line in proc.stdout:
-            self.bar.show(prefix, line)
-            if role == "supervisor":
-                progress = parse_progress(line)
-                if progress is not None or (m := _AT_T.search(line)):
-                    self.last_t = progress["t"] if progress is not None else float(m.group(1))
-                if m := _FAULT.search(line):
-                    self.requests.put((m.group(1), int(m.group(2)), float(m.group(3))))
-                elif _SUPERVISOR_KILLED in line:
-                    self.supervisor_killed = True
-            elif m := _AGENT_SAFE_STOP.search(line):
-                self.safe_stops.append({"t": self.last_t, "action": "agent_safe_stop", "id": int(m.group(1))})
+    def _pump_log(self, proc: subprocess.Popen, prefix: str) -> None:
+        for line in proc.stderr:
+            self.bar.log(prefix, line)
 
-    def act(self) -> None:
-        """Carry out the supervisor's fault requests: SIGKILL an agent, or start it again."""
-        while not self.requests.empty():
-            what, i, t = self.requests.get()
-            key = ("agent", i)
-            if what == "kill":
-                p = self.current[key]
-                self.killed.add(p.pid)
-                p.send_signal(signal.SIGKILL)
-                p.wait()
-                sys.stderr.write(f"dnmpc up: fault: killed agent {i} (pid {p.pid}) at t {t:.2f} s\n")
-                self.actions.append({"action": "kill_agent", "id": i, "pid": p.pid})
+    def _pump_events(self, proc: subprocess.Popen, prefix: str) -> None:
+        for line in proc.stdout:
+            event = events.parse(line)
+            if event is None:  # plain output: shown, never acted on
+                self.bar.log(prefix, line)
             else:
-                p = self.start(key)
-                sys.stderr.write(f"dnmpc up: fault: restarted agent {i} (pid {p.pid}) at t {t:.2f} s\n")
-                self.actions.append({"action": "restart_agent", "id": i, "pid": p.pid})
+                self.events.put((proc.pid, event))
+
+    def handle(self) -> None:
+        """The events that have arrived: progress shown, faults carried out, safe stops noted."""
+        while True:
+            try:
+                pid, e = self.events.get_nowait()
+            except queue.Empty:
+                return
+            if isinstance(e, events.Progress):
+                self.bar.progress(e)
+            elif isinstance(e, events.FaultRequest):
+                self._fault(e)
+            elif isinstance(e, events.SafeStop):
+                self.safe_stops.append({"t": e.t, "action": "agent_safe_stop", "id": e.id})
+            elif isinstance(e, events.SupervisorKill):
+                self.supervisor_killed = True
+            elif isinstance(e, events.FirstSolve):
+                self.measured.setdefault(pid, {})["first_solve_s"] = e.age_s
+            elif isinstance(e, events.Done):
+                self.measured.setdefault(pid, {})["peak_rss_mb"] = e.rss_mb
+
+    def _fault(self, e: events.FaultRequest) -> None:
+        """SIGKILL an agent, or start it again, as the supervisor's schedule asks."""
+        key = ("agent", e.id)
+        if e.action == "kill":
+            p = self.current[key]
+            self.killed.add(p.pid)
+            p.send_signal(signal.SIGKILL)
+            p.wait()
+            sys.stderr.write(f"dnmpc up: fault: killed agent {e.id} (pid {p.pid}) at t {e.t:.2f} s\n")
+            self.actions.append({"action": "kill_agent", "id": e.id, "pid": p.pid})
+        else:
+            p = self.start(key)
+            sys.stderr.write(f"dnmpc up: fault: restarted agent {e.id} (pid {p.pid}) at t {e.t:.2f} s\n")
+            self.actions.append({"action": "restart_agent", "id": e.id, "pid": p.pid})
+
+    def agents(self) -> list[tuple[int, subprocess.Popen]]:
+        return [(i, p) for (role, i), p in self.current.items() if role == "agent"]
 
     def failed_agent(self) -> tuple[int, int] | None:
-        for (role, i), p in self.current.items():
-            if role == "agent" and p.poll() is not None and p.pid not in self.killed:
+        """An agent that exited non-zero without the schedule asking: its id and exit code."""
+        for i, p in self.agents():
+            if p.poll() not in (None, 0) and p.pid not in self.killed:
                 return i, p.returncode
         return None
 
+    def wait_agents(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        for _, p in self.agents():
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                return
+
     def stop(self) -> None:
-        procs = [p for p in self.current.values() if p.poll() is None]
-        for p in procs:
+        """SIGINT to every process still running; SIGKILL, said, to one still there after STOP_GRACE_S."""
+        procs = [(k, p) for k, p in self.current.items() if p.poll() is None]
+        for _, p in procs:
             p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + GRACE_S
-        for p in procs:
+        deadline = time.monotonic() + STOP_GRACE_S
+        for (role, i), p in procs:
             try:
                 p.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                sys.stderr.write(f"dnmpc up: {role} {i} (pid {p.pid}) ignored SIGINT for {STOP_GRACE_S:.0f} s; "
+                                 "killed\n")
                 p.kill()
                 p.wait()
         for t in self.threads:
             t.join(timeout=2)
+        self.handle()
 
     def processes(self) -> list[dict]:
-        return [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode} for r, i, p in self.started]
-
-    def merged_faults(self, faults: list[dict]) -> list[dict]:
-        """The supervisor's fault records with the pids the launcher killed and started, and the
-        agents' safe stops."""
-        done = {k: [a for a in self.actions if a["action"] == k] for k in ("kill_agent", "restart_agent")}
-        out = []
-        for f in faults:
-            f = dict(f)
-            mine = done.get(f["action"])
-            match = next((a for a in mine or [] if a["id"] == f.get("id")), None)
-            if match is not None:
-                mine.remove(match)
-                f["pid"] = match["pid"]
-            out.append(f)
-        return sorted(out + self.safe_stops, key=lambda f: f["t"])
+        return [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode, **self.measured.get(p.pid, {})}
+                for r, i, p in self.started]
 
 
-def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
+def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, duration: float | None, out: Path,
+              clock: str, rtf: float) -> dict[tuple[str, int], list[str]]:
     endpoint = free_endpoint()
-    run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
                "--seed", str(seed), "--clock", clock, "--rtf", str(rtf)] + (
                    ["--duration", str(duration)] if duration is not None else [])
-    roles = {("supervisor", 0): sup_cmd} | {
+    return {("supervisor", 0): sup_cmd} | {
         ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run]
         for i in agent_ids}
-    bar = _Bar()
-    fleet = _Fleet(roles, bar)
+
+
+def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
+    """Until the supervisor exits: act on events, stop on a failed agent; then let the agents stop."""
     sup = fleet.current[("supervisor", 0)]
-    code = 0
+    while sup.poll() is None:
+        fleet.handle()
+        dead = fleet.failed_agent()
+        if dead:
+            sys.stderr.write(f"dnmpc up: agent {dead[0]} exited with code {dead[1]}; stopping the run\n")
+            return 1
+        time.sleep(0.02)
+    fleet.handle()
+    if sup.returncode == 0:  # the agents stop on its stop message
+        fleet.wait_agents(AGENTS_STOP_S)
+        return 0
+    what = "killed by its fault schedule" if fleet.supervisor_killed else "died"
+    sys.stderr.write(f"dnmpc up: supervisor (pid {sup.pid}) {what}, exit code {sup.returncode}; the agents "
+                     f"fall back and exit within their timeout of {supervisor_timeout:.0f} s\n")
+    fleet.wait_agents(supervisor_timeout + STOP_GRACE_S)
+    fleet.handle()
+    return 0 if fleet.supervisor_killed else 1
+
+
+def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
+    run = f"{name}-{seed}-{os.getpid()}"
+    bar = ProgressBar()
+    fleet = _Fleet(_commands(scenario_path, agent_ids, run, seed, duration, out, clock, rtf), bar)
     try:
-        while sup.poll() is None:
-            fleet.act()
-            dead = fleet.failed_agent()
-            if dead:
-                i, rc = dead
-                sys.stderr.write(f"dnmpc up: agent {i} exited with code {rc}; stopping the run\n")
-                code = 1
-                break
-            time.sleep(0.02)
-        if fleet.supervisor_killed:  # scheduled: give the agents their timeout to fall back and say so
-            sup.wait()
-            sys.stderr.write(f"dnmpc up: fault: supervisor killed (pid {sup.pid}); the agents time out in "
-                             f"{supervisor_timeout:.0f} s\n")
-            time.sleep(supervisor_timeout + 2.0)
-        elif sup.returncode not in (None, 0):
-            code = 1
-        if code == 0 and not fleet.supervisor_killed:
-            for (role, _), p in fleet.current.items():  # agents stop on the supervisor's stop message
-                if role == "agent":
-                    try:
-                        p.wait(timeout=GRACE_S)
-                    except subprocess.TimeoutExpired:
-                        pass
+        code = _supervise(fleet, supervisor_timeout)
     except KeyboardInterrupt:
         sys.stderr.write("dnmpc up: interrupted, stopping every process\n")
         code = 130
     finally:
         fleet.stop()
         bar.stop()
-    if code == 0 and not fleet.supervisor_killed and any(
-            p.returncode != 0 and p.pid not in fleet.killed for p in fleet.current.values()):
+    if code == 0 and not fleet.supervisor_killed and fleet.failed_agent() is not None:
         code = 1
-    _finish_summary(out, fleet, name, seed, clock)
+    finish_summary(out, name, seed, clock, fleet.processes(), fleet.actions, fleet.safe_stops)
     if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened
         try:
             write_report(out)
         except ValueError as exc:
             sys.stderr.write(f"dnmpc up: no report: {exc}\n")
     return code
-
-
-def _finish_summary(out: Path, fleet: _Fleet, name: str, seed: int, clock: str) -> None:
-    """Add every process (restarted ones too) and the launcher's side of the faults to summary.json;
-    without one (the supervisor was killed), write what is known, marked incomplete."""
-    path = out / "summary.json"
-    if path.exists():
-        summary = json.loads(path.read_text())
-    else:
-        if not (out / "events.jsonl").exists():
-            return
-        from supervisor.runtime.recorder import read_events
-
-        events = read_events(out / "events.jsonl")
-        summary = {"scenario": name, "seed": seed, "clock": clock, "complete": False,
-                   "sim_time_s": max((e["t"] for e in events if "t" in e), default=0.0),
-                   "faults": [{k: v for k, v in e.items() if k != "ev"} for e in events if e["ev"] == "fault"]}
-    summary["faults"] = fleet.merged_faults(summary.get("faults", []))
-    summary["processes"] = fleet.processes()
-    path.write_text(json.dumps(summary, indent=1) + "\n")

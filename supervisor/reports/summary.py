@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -140,9 +141,52 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
         **d,
         "processes": processes,
+        "complete": True,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    write_atomic(out / "summary.json", summary)
     return summary
+
+
+def write_atomic(path: Path, summary: dict) -> None:
+    """Whole or not at all: a reader (or a kill) never sees half a summary."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(summary, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
+def merged_faults(faults: list[dict], actions: list[dict], safe_stops: list[dict]) -> list[dict]:
+    """The supervisor's fault records with the pids the launcher killed and started, and the
+    agents' safe stops, by time."""
+    done = {k: [a for a in actions if a["action"] == k] for k in ("kill_agent", "restart_agent")}
+    out = []
+    for f in faults:
+        f = dict(f)
+        mine = done.get(f["action"])
+        match = next((a for a in mine or [] if a["id"] == f.get("id")), None)
+        if match is not None:
+            mine.remove(match)
+            f["pid"] = match["pid"]
+        out.append(f)
+    return sorted(out + safe_stops, key=lambda f: f["t"])
+
+
+def finish_summary(out: Path, name: str, seed: int, clock: str, processes: list[dict], actions: list[dict],
+                   safe_stops: list[dict]) -> None:
+    """The launcher's side: every process (restarted ones too) and the pids of the faults it carried
+    out; without a summary (the supervisor died), what the event log knows, marked incomplete."""
+    path = out / "summary.json"
+    if path.exists():
+        summary = json.loads(path.read_text())
+    elif (out / "events.jsonl").exists():
+        events = read_events(out / "events.jsonl")
+        summary = {"scenario": name, "seed": seed, "clock": clock, "complete": False,
+                   "sim_time_s": max((e["t"] for e in events if "t" in e), default=0.0),
+                   "faults": [{k: v for k, v in e.items() if k != "ev"} for e in events if e["ev"] == "fault"]}
+    else:
+        return
+    summary["faults"] = merged_faults(summary.get("faults", []), actions, safe_stops)
+    summary["processes"] = processes
+    write_atomic(path, summary)
 
 
 def regenerate(out: Path) -> dict | None:
@@ -161,5 +205,5 @@ def regenerate(out: Path) -> dict | None:
     d = derived(out, load_any(scen), read_events(out / "events.jsonl"), process_faults)
     d["compression"]["max_error"] = summary.get("compression", {}).get("max_error")
     summary.update(d)
-    path.write_text(json.dumps(summary, indent=1) + "\n")
+    write_atomic(path, summary)
     return summary

@@ -22,10 +22,9 @@ class Counters:
         self.codec_err: list[float] = []
         self.sources: list[str] = []
         self.offset_err: list[float] = []
-        self.deadline_misses = 0
+        self.deadline_misses = 0  # wall clock: sampling instants whose previous measurement was unanswered
 
-    def answer(self, c: Control, late: bool, offset_error: float) -> None:
-        self.deadline_misses += late
+    def answer(self, c: Control, offset_error: float) -> None:
         self.solve_ms.append(c.solve_ms)
         self.codec_err.append(c.codec_error)
         self.sources.append(c.source)

@@ -23,6 +23,7 @@ import os
 import signal
 import time
 
+from bus import events
 from bus.keys import RunKeys
 from bus.messages import (
     SUPERVISOR_LOST,
@@ -49,12 +50,7 @@ READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
-# The progress line; `dnmpc up` parses it into its progress bar (supervisor/launch/launcher.py).
-PROGRESS_FORMAT = "progress t %.2f / %.2f s  real-time factor %.2f  min separation %.2f  packets lost %d / %d"
-# A scheduled agent fault; `dnmpc up` acts on it (kills or restarts the process) and the
-# supervisor waits, in lockstep, until the agent's liveliness token says it happened.
-FAULT_FORMAT = "fault %s agent %d at t %.2f s"
-FAULT_TIMEOUT_S = 20.0
+FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 
 class Supervisor:
@@ -77,6 +73,8 @@ class Supervisor:
         self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
         self.beacon = publisher(session, keys.clock())
         self.live = Liveliness(session, keys)
+        self.token = session.liveliness().declare_token(keys.alive("supervisor"))  # agents watch it
+        self.awaiting: dict[int, int] = {}  # wall: agent -> step of its measurement not yet answered
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
@@ -85,6 +83,7 @@ class Supervisor:
     def _take_down(self, i: int, record: dict) -> None:
         self.plants.u[i] = self.plants.safe(i)
         self.announced[i] = 0
+        self.awaiting.pop(i, None)
         self.faults.take_down(i, record)
 
     def _bring_up(self, i: int, t: float, action: str) -> None:
@@ -96,8 +95,9 @@ class Supervisor:
         self._take_down(i, {"t": t, "action": "agent_lost", "id": i})
 
     def _apply_fault(self, kind: str, f, t: float) -> None:
-        if kind in ("kill", "restart"):
-            log.info(FAULT_FORMAT, kind, f.id, t)  # `dnmpc up` does it
+        if kind in ("kill", "restart"):  # `dnmpc up` does it; in lockstep we wait until its token says so
+            log.info("supervisor: fault: %s agent %d at t %.2f s", kind, f.id, t)
+            events.emit(events.FaultRequest(action=kind, id=f.id, t=t))
             if kind == "kill":
                 if not self.wall:
                     self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
@@ -117,6 +117,7 @@ class Supervisor:
             log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
             self.rec.event("fault", t=t, action="kill_supervisor")
             self.rec.close()  # the log up to here survives
+            events.emit(events.SupervisorKill(t=t))
             os.kill(os.getpid(), signal.SIGKILL)
 
     def _faults_and_liveliness(self, t: float) -> None:
@@ -151,9 +152,11 @@ class Supervisor:
                            late=False)
             return "unasked", sender
         self.faults.answered(sender, t)
+        if self.awaiting.get(sender) == c.step:
+            del self.awaiting[sender]
         ps, h = self.cfg.plants[self.ids.index(sender)], self.cfg.h
         late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
-        self.counters.answer(c, late, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
+        self.counters.answer(c, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
         self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
                        cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
         return "control", sender
@@ -166,7 +169,9 @@ class Supervisor:
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
-        if self.wall:
+        if self.wall:  # an instant whose predecessor is still unanswered is a miss: every one of a stall
+            self.counters.deadline_misses += sum(i in self.awaiting for i in due)
+            self.awaiting.update({i: n for i in due})
             return
         waiting = {("plan", i) for i in due} | {("control", i) for i in due}
         asked = time.monotonic()
@@ -185,9 +190,10 @@ class Supervisor:
     # -- the run -----------------------------------------------------------------------------------
 
     def _progress(self, t: float) -> None:
-        lost = self.net.lost()
-        log.info(PROGRESS_FORMAT, t, self.cfg.duration, t / (time.perf_counter() - self.run0), self.plants.min_sep,
-                 lost, lost + self.net.stats["delivered"])
+        lost, sep = self.net.lost(), self.plants.min_sep
+        events.emit(events.Progress(t=t, total=self.cfg.duration, rtf=t / (time.perf_counter() - self.run0),
+                                    min_separation=None if math.isinf(sep) else sep, lost=lost,
+                                    packets=lost + self.net.stats["delivered"]))
 
     def _tick(self, n: int, n_steps: int) -> None:
         """Fine step n: beacons and arrivals (wall), faults, deliveries, the agents due, the plants."""
@@ -234,6 +240,7 @@ class Supervisor:
             self.measure[i].put(encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
+        self.token.undeclare()
         self.rec.event("stop", t=t_end)
         self.rec.close()
         return self._core(t_end, time.perf_counter() - wall0)
@@ -256,4 +263,5 @@ def main(cfg: SupervisorConfig) -> int:
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
              s["scenario"], s["sim_time_s"], s["wall_time_s"], s["min_separation"], s["r_min"], s["collisions"],
              s["packets"])
+    events.emit(events.Summary(path=str(cfg.out / "summary.json"), complete=True))
     return 0

@@ -55,6 +55,7 @@ def test_inbox_times_out_and_drains(endpoint):
         inbox.close()
 
 
+@pytest.mark.integration
 def test_two_process_exchange(endpoint):
     """A child OS process decodes each packet and echoes it; order and content survive."""
     keys = RunKeys("twoproc")

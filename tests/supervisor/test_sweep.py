@@ -13,6 +13,7 @@ import pytest
 
 from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
 from supervisor.experiments.sweep_figures import wilson
+from tests.helpers import lean
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -64,11 +65,13 @@ def test_unknown_field_is_one_line_naming_it(tmp_path):
     assert len(lines) == 1 and "network.delai" in lines[0], r.stderr
 
 
+@pytest.mark.integration
 def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     out = tmp_path / "sweep"
+    triangle = str(lean(tmp_path, "scenarios/triangle.toml"))
     params = [parse_param("network.delay.high=0.3,4.0")]  # all delivered; most packets beyond Delta_bar = 1.67
-    rows = sweep("scenarios/triangle.toml", params, [1], out, jobs=2, duration=3.0)
+    rows = sweep(triangle, params, [1], out, jobs=2, duration=3.0)
     assert [r["status"] for r in rows] == ["ok", "ok"]
     by = {r["network.delay.high"]: r for r in rows}
     for value, r in by.items():
@@ -83,7 +86,7 @@ def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
     assert by[4.0]["min_separation"] >= 5.0
     # resuming keeps finished cells: nothing is run again
     stamps = {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
-    again = sweep("scenarios/triangle.toml", params, [1], out, jobs=2, duration=3.0)
+    again = sweep(triangle, params, [1], out, jobs=2, duration=3.0)
     assert again == rows and stamps == {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
     with open(out / "table.csv") as fh:
         table = list(csv.DictReader(fh))
@@ -92,4 +95,4 @@ def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
     assert (out / "sweep.png").stat().st_size > 10_000
     # a different grid in the same directory is refused
     with pytest.raises(SweepError, match="different sweep"):
-        sweep("scenarios/triangle.toml", [parse_param("network.delay.high=1")], [1], out, jobs=1, duration=3.0)
+        sweep(triangle, [parse_param("network.delay.high=1")], [1], out, jobs=1, duration=3.0)
