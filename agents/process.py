@@ -33,7 +33,8 @@ from bus.messages import (
     decode_measurement,
     encode_control,
 )
-from bus.session import Inbox, connector, open_session, publisher
+from bus.session import connector, open_session
+from bus.transport import Inbox, Transport, ZenohTransport
 
 log = logging.getLogger("dnmpc.agent")
 
@@ -54,28 +55,27 @@ def peak_rss_mb() -> float:
 class _Process:
     """The agent's Zenoh side: its subscriptions, publishers, clock estimate and supervisor watch."""
 
-    def __init__(self, cfg: AgentConfig, session):
+    def __init__(self, cfg: AgentConfig, transport: Transport):
         self.cfg, self.agent = cfg, Agent(cfg)
         keys = RunKeys(cfg.run)
-        self.measurements = Inbox(session, keys.measure(cfg.id))
-        self.deliveries = Inbox(session, keys.deliver(cfg.id))
-        self.plan_pub = publisher(session, keys.plan(cfg.id))
-        self.control_pub = publisher(session, keys.control(cfg.id))
+        self.measurements = Inbox(transport, keys.measure(cfg.id))
+        self.deliveries = Inbox(transport, keys.deliver(cfg.id))
+        self.plan_pub = transport.publisher(keys.plan(cfg.id))
+        self.control_pub = transport.publisher(keys.control(cfg.id))
         self.estimator = OffsetEstimator()
         self.wall: dict[str, float] = {}  # epoch and rtf of the beacons (wall clock only)
         self.supervisor_seen = self.supervisor_up = False
-        self.subs = [session.declare_subscriber(keys.clock(), self._on_beacon),
-                     session.liveliness().declare_subscriber(keys.alive("supervisor"), self._on_supervisor,
-                                                             history=True)]
-        self.token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
+        self.subs = [transport.subscribe(keys.clock(), self._on_beacon),
+                     transport.watch_alive(keys.alive("supervisor"), self._on_supervisor)]
+        self.token = transport.token(keys.alive("agent", cfg.id))
         self.last = (0, 0.0)  # step and reference time of the last measurement
 
     def _read_clock(self) -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
         return self.cfg.clock.at((time.time() - self.wall["epoch"]) * self.wall["rtf"])
 
-    def _on_beacon(self, sample) -> None:  # read on arrival: the estimate is late by the beacon's transit only
+    def _on_beacon(self, key: str, data: bytes) -> None:  # on arrival: late by the beacon's transit only
         try:
-            b = decode_beacon(sample.payload.to_bytes())
+            b = decode_beacon(data)
         except MessageError as exc:
             self.agent.counts["bad_beacons"] += 1
             log.warning("agent %d: beacon rejected: %s", self.cfg.id, exc)
@@ -83,9 +83,9 @@ class _Process:
         self.wall.update(epoch=b.epoch, rtf=b.rtf)
         self.estimator.add(self._read_clock(), b.t_ref)
 
-    def _on_supervisor(self, sample) -> None:
-        self.supervisor_up = str(sample.kind) == "SampleKind.PUT"
-        self.supervisor_seen |= self.supervisor_up
+    def _on_supervisor(self, key: str, present: bool) -> None:
+        self.supervisor_up = present
+        self.supervisor_seen |= present
 
     def safe_stop(self) -> bool:
         """No measurement for silence_s: thrust off, said once; True when the supervisor is gone too."""
@@ -140,6 +140,13 @@ class _Process:
             log.warning("agent %d: measurement rejected: %s", self.cfg.id, exc)
             return self.next_measurement()
 
+    def close(self) -> None:
+        self.measurements.close()
+        self.deliveries.close()
+        for sub in self.subs:
+            sub.undeclare()
+        self.token.undeclare()
+
     def run(self) -> int:
         silent = False
         while True:
@@ -161,12 +168,10 @@ def main(cfg: AgentConfig) -> int:
     # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
     codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), np.zeros((cfg.Np + 1, cfg.model.nz)))
     with open_session(connector(cfg.endpoint)) as session:
-        proc = _Process(cfg, session)
+        proc = _Process(cfg, ZenohTransport(session))
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
         code = proc.run()
-        for sub in proc.subs:
-            sub.undeclare()
-        proc.token.undeclare()
+        proc.close()
     counts = dict(proc.agent.counts)
     log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, counts, peak_rss_mb())
     if code == 0:

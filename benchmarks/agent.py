@@ -51,3 +51,10 @@ def run() -> dict:
         rows.append(run_codec(codec))
     return {"scenario": "triangle", "duration_s": DURATION_S, "runs": rows,
             "targets": {"first_solve_s": 3.0, "peak_rss_mb": 150.0}}
+
+
+def table(result: dict) -> str:
+    return "\n".join(
+        f"{r['codec']:7} first solve max {r['first_solve_s']['max']:.2f} s (mean {r['first_solve_s']['mean']:.2f}), "
+        f"peak RSS max {r['peak_rss_mb']['max']:.0f} MB (mean {r['peak_rss_mb']['mean']:.0f})"
+        for r in result["runs"])

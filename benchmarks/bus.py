@@ -20,7 +20,8 @@ from benchmarks.trajectories import auv_plans
 from bus.codecs import codec_from_spec
 from bus.keys import RunKeys
 from bus.packet import Packet, Plan, decode_packet, encode_packet
-from bus.session import Inbox, connector, free_endpoint, listener, open_session, publisher
+from bus.session import connector, free_endpoint, listener, open_session, publisher
+from bus.transport import Inbox, ZenohTransport
 
 ROUND_TRIPS = 2000
 WARMUP = 200
@@ -42,7 +43,7 @@ def echo(endpoint: str, run: str) -> int:
     """The echo process: decode each ping, send its bytes back as the pong."""
     keys = RunKeys(run)
     with open_session(connector(endpoint)) as session:
-        inbox = Inbox(session, keys.plan(1))
+        inbox = Inbox(ZenohTransport(session), keys.plan(1))
         pong = publisher(session, keys.deliver(0))
         token = session.liveliness().declare_token(keys.alive("bench", 1))
         while True:
@@ -60,7 +61,7 @@ def run(round_trips: int = ROUND_TRIPS) -> dict:
     keys = RunKeys(f"bench-{os.getpid()}")
     plan, _ = operating_point_payload()
     with open_session(listener(endpoint)) as session:
-        pongs = Inbox(session, keys.deliver(0))
+        pongs = Inbox(ZenohTransport(session), keys.deliver(0))
         ping = publisher(session, keys.plan(1))
         ready = session.liveliness().declare_subscriber(keys.alive("bench", 1), history=True)
         child = subprocess.Popen(
@@ -112,3 +113,9 @@ if __name__ == "__main__":
     parser.add_argument("--run", required=True)
     args = parser.parse_args()
     sys.exit(echo(args.echo, args.run))
+
+
+def table(result: dict) -> str:
+    rtt = result["rtt_us"]
+    return (f"rtt p50 {rtt['p50']:.0f} us, p99 {rtt['p99']:.0f} us, "
+            f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet")

@@ -113,3 +113,11 @@ def run(horizons=(20, 40), steps: int = STEPS) -> dict:
         print(f"bench solver: Np={Np}, {steps} steps", file=sys.stderr)
         runs.append(run_one(Np, steps=steps))
     return {**runs[0], "runs": runs}
+
+
+def table(result: dict) -> str:
+    return "\n".join(
+        f"Np={r['np']:>2} Nc={r['nc']}: solve p50 {r['solve_ms']['p50']:.2f} ms, p95 {r['solve_ms']['p95']:.2f} ms, "
+        f"max {r['solve_ms']['max']:.1f} ms, failures {r['failures']}/{r['solves']}; IPOPT p50 "
+        f"{r['baseline_solve_ms']['p50']:.2f} ms ({r['speedup_p50']:.1f}x); min separation "
+        f"{r['min_separation']:.2f} (R_min {r['r_min']})" for r in result["runs"])

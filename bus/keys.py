@@ -15,6 +15,7 @@ import re
 ROOT = "dnmpc"
 _RUN = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 ROLES = ("agent", "supervisor", "bench")
+_KINDS = ("plan", "deliver", "measure", "control", *(f"alive/{r}" for r in ROLES))
 
 
 class RunKeys:
@@ -60,6 +61,18 @@ class RunKeys:
 
     def alive_all(self) -> str:
         return f"{self.prefix}/alive/**"
+
+    def classify(self, key: str) -> tuple[str, int | None]:
+        """What a key of this run is, and whose: ("plan", 3), ("alive/agent", 2), ("clock", None)."""
+        if not key.startswith(self.prefix + "/"):
+            raise ValueError(f"key {key!r} is not of run {self.run!r}")
+        parts = key[len(self.prefix) + 1:].split("/")
+        if parts == ["clock"]:
+            return "clock", None
+        kind = "/".join(parts[:-1])
+        if kind not in _KINDS or not parts[-1].isdigit():
+            raise ValueError(f"key {key!r} is not a key of this run's layout")
+        return kind, int(parts[-1])
 
     def parse_id(self, key: str) -> int:
         """The trailing agent id of a key of this run (``.../plan/3`` -> 3)."""

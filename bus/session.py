@@ -1,14 +1,13 @@
 """Zenoh sessions from a small config: loopback by default, multicast scouting off.
 
-Received samples go through an :class:`Inbox`: the Zenoh callback only puts
-(key, bytes) on a queue, and the caller's worker takes them with a timeout,
-so no heavy work runs inside a Zenoh callback and no wait can hang forever.
+Received samples go through bus/transport.py's Inbox: the Zenoh callback only
+puts (key, bytes) on a queue, and the caller's worker takes them with a
+timeout, so no heavy work runs inside a Zenoh callback and no wait can hang.
 """
 
 from __future__ import annotations
 
 import json
-import queue
 import socket
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -73,37 +72,6 @@ def connector(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
 def open_session(config: SessionConfig) -> zenoh.Session:
     """Open a session; use it as a context manager so it is closed."""
     return zenoh.open(config.to_zenoh())
-
-
-class Inbox:
-    """Samples of one or more key expressions, queued in arrival order by the Zenoh thread
-    for the caller's thread."""
-
-    def __init__(self, session: zenoh.Session, *keys: str):
-        self._queue: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
-        put = self._queue.put
-        self._subs = [session.declare_subscriber(
-            key, lambda sample: put((str(sample.key_expr), sample.payload.to_bytes()))) for key in keys]
-
-    def get(self, timeout: float | None = None) -> tuple[str, bytes] | None:
-        """The next (key, payload), or None when ``timeout`` passes first."""
-        try:
-            return self._queue.get(timeout=timeout)
-        except queue.Empty:
-            return None
-
-    def drain(self) -> list[tuple[str, bytes]]:
-        """Everything queued now, oldest first, without waiting."""
-        out = []
-        while True:
-            try:
-                out.append(self._queue.get_nowait())
-            except queue.Empty:
-                return out
-
-    def close(self) -> None:
-        for sub in self._subs:
-            sub.undeclare()
 
 
 def publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:

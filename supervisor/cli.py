@@ -59,9 +59,7 @@ def bench_bus(
     from benchmarks import bus
 
     result = bus.run(round_trips)
-    rtt = result["rtt_us"]
-    emit(result, as_json, f"rtt p50 {rtt['p50']:.0f} us, p99 {rtt['p99']:.0f} us, "
-                          f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet")
+    emit(result, as_json, bus.table(result))
 
 
 @bench_app.command("solver")
@@ -73,12 +71,7 @@ def bench_solver(
     from benchmarks import solver
 
     result = solver.run(steps=steps)
-    lines = [f"Np={r['np']:>2} Nc={r['nc']}: solve p50 {r['solve_ms']['p50']:.2f} ms, "
-             f"p95 {r['solve_ms']['p95']:.2f} ms, "
-             f"max {r['solve_ms']['max']:.1f} ms, failures {r['failures']}/{r['solves']}; IPOPT p50 "
-             f"{r['baseline_solve_ms']['p50']:.2f} ms ({r['speedup_p50']:.1f}x); min separation "
-             f"{r['min_separation']:.2f} (R_min {r['r_min']})" for r in result["runs"]]
-    emit(result, as_json, "\n".join(lines))
+    emit(result, as_json, solver.table(result))
 
 
 @bench_app.command("agent")
@@ -87,10 +80,7 @@ def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JS
     from benchmarks import agent
 
     result = agent.run()
-    emit(result, as_json, "\n".join(
-        f"{r['codec']:7} first solve max {r['first_solve_s']['max']:.2f} s (mean {r['first_solve_s']['mean']:.2f}), "
-        f"peak RSS max {r['peak_rss_mb']['max']:.0f} MB (mean {r['peak_rss_mb']['mean']:.0f})"
-        for r in result["runs"]))
+    emit(result, as_json, agent.table(result))
 
 
 @app.command("design")
@@ -104,11 +94,12 @@ def design_cmd(
     """Offline robust design (Alg. 2-6) and the Algorithm 1 online run, with figures."""
     from pathlib import Path
 
-    import numpy as np
-
     from agents.design.pipeline import design, online
     from supervisor.reports.design_figures import write_figures
-    from supervisor.scenario.schema import FleetScenario, design_inputs, load_any
+    from supervisor.reports.design_text import design_text
+    from supervisor.scenario.files import load_any
+    from supervisor.scenario.resolve import design_inputs
+    from supervisor.scenario.schema import FleetScenario
 
     sc = load_any(scenario)
     if isinstance(sc, FleetScenario):
@@ -124,25 +115,7 @@ def design_cmd(
     folder = Path(out) if out else Path("runs") / sc.name / "design"
     report["figures"] = [str(p) for p in write_figures(d, inp, res, folder)]
     report["scenario"] = sc.name
-    r = report
-    text = "\n".join([
-        f"design of {sc.name}",
-        f"  Lipschitz   L_fx {r['lipschitz']['L_fx']:.4g}  L_fu {r['lipschitz']['L_fu']:.4g}  "
-        f"L_fw {r['lipschitz']['L_fw']:.4g}  L_gw {r['lipschitz']['L_gw']:.4g}",
-        f"  tightening  rho_x,Np {r['rho_x'][-1]:.3g}  rho_w,Np {r['rho_w'][-1]:.3g}",
-        f"  M           scale {r['M']['scale']:.3f} of the stated M: |x| <= {np.round(r['M']['x_max'], 4)}, "
-        f"|u| <= {np.round(r['M']['u_max'], 4)}",
-        f"  terminal    volume {r['terminal']['volume_warm']:.3g} (warm start alone {r['terminal']['volume_cold']:.3g})"
-        f"  max vertex spectral radius {r['terminal']['vertex_spectral_radius_max']:.4f}",
-        f"  feasibility lhs {r['feasibility']['lhs']:.3g} <= d_bar {r['feasibility']['d_bar']:.3g}: "
-        f"{'holds' if r['feasibility']['holds'] else 'FAILS'}",
-        "  timings     " + ", ".join(f"{k} {v:.2f} s" for k, v in r["timings_s"].items()),
-        *([f"  online      {r['online']['steps']} steps, compute {r['online']['compute_s']:.2f} s, "
-           f"violations {r['online']['violations']}, settled within {r['online']['settled_radius']:.2g}"]
-          if online_run else []),
-        f"  figures     {folder}",
-    ])
-    emit(report, as_json, text)
+    emit(report, as_json, design_text(report, folder))
 
 
 def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
@@ -152,7 +125,8 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
     from agents.design.fleet import design_agent
     from agents.design.small_gain import has_spanning_tree, strongly_connected
     from supervisor.reports.design_figures import write_fleet_figure
-    from supervisor.scenario.schema import fleet_design_inputs
+    from supervisor.reports.design_text import fleet_design_text
+    from supervisor.scenario.resolve import fleet_design_inputs
 
     ids = [a.id for a in sc.agents] if agent == -1 else [agent]
     reports = [design_agent(fleet_design_inputs(sc, i)) for i in ids]
@@ -164,17 +138,11 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
     folder = Path(out) if out else Path("runs") / sc.name / "design"
     result = {"scenario": sc.name, "delta_bar_s": sc.delta_bar, "graph": graph, "agents": reports,
               "figures": [str(write_fleet_figure(reports, folder))]}
-    lines = [f"design of {sc.name}: Delta_bar {sc.delta_bar:.3g} s; graph strongly connected "
-             f"{graph['strongly_connected']}, spanning tree from the leader {graph['spanning_tree_from_leader']}"]
-    for r in reports:
-        lines.append(f"  agent {r['id']}: G = {r['neighbours']}, L_fx {r['lipschitz']['L_fx']:.4g}, "
-                     f"L_gw {r['lipschitz']['L_gw']:.4g}, tail from step {r['delay']['tail_from_step']}, "
-                     f"rho_x,Np {r['rho_x'][-1]:.3g}, rho_w,Np {r['rho_w'][-1]:.3g}")
-    emit(result, as_json, "\n".join(lines))
+    emit(result, as_json, fleet_design_text(result))
 
 
 def _fleet(scenario: str):
-    from supervisor.scenario.schema import load_fleet
+    from supervisor.scenario.files import load_fleet
 
     return load_fleet(scenario)
 

@@ -12,7 +12,8 @@ import json
 import re
 from pathlib import Path
 
-from supervisor.scenario.schema import FleetScenario, ScenarioError, load_fleet
+from supervisor.scenario.files import load_fleet
+from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 IMAGE = "dnmpc:0.1.0"
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # the eclipse-zenoh version pinned in pyproject.toml

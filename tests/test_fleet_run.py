@@ -16,7 +16,7 @@ import pytest
 
 from agents.process import EXIT_SUPERVISOR_LOST
 from supervisor.runtime.recorder import read_events
-from supervisor.scenario.schema import load_any
+from supervisor.scenario.files import load_any
 from tests.helpers import lean, line_fleet, scenario_variant
 
 pytestmark = pytest.mark.integration
@@ -114,18 +114,6 @@ def test_summary_contract_and_processes(v5_run):
             os.kill(pid, 0)
 
 
-def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path, triangle):
-    scenario = scenario_variant(tmp_path, str(triangle),
-                                'delay = { dist = "uniform", low = 0.1, high = 0.6 }',
-                                'delay = { dist = "uniform", low = 2.0, high = 3.0 }')
-    r = up(str(scenario), tmp_path / "run", 3.0)
-    assert r.returncode == 0, r.stderr[-3000:]
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    p = s["packets"]
-    assert p["delivered"] == 0 and p["lost_threshold"] == 2 * p["sent"]  # two receivers per sender
-    assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
-
-
 def test_killing_an_agent_stops_the_run(tmp_path, triangle):
     """The launcher notices a dead agent, stops every process and exits non-zero."""
     proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", str(triangle),
@@ -143,69 +131,6 @@ def test_killing_an_agent_stops_the_run(tmp_path, triangle):
     _, err = proc.communicate(timeout=RUN_TIMEOUT_S)
     assert proc.returncode == 1
     assert "dnmpc up: agent 2 exited with code -9; stopping the run" in err
-
-
-def test_asymmetric_per_link_delays_and_random_loss(tmp_path, triangle):
-    """1 -> 2 slow, 2 -> 1 fast, 3 -> 1 lossy: each link gets what the scenario says."""
-    scenario = scenario_variant(
-        tmp_path, str(triangle), "[uncertainty]",
-        """[[network.links]]
-from = 1
-to = 2
-delay = { dist = "constant", low = 0.5 }
-
-[[network.links]]
-from = 2
-to = 1
-delay = { dist = "constant", low = 0.1 }
-
-[[network.links]]
-from = 3
-to = 1
-loss = 0.5
-
-[uncertainty]""")
-    r = up(str(scenario), tmp_path / "run", 4.0)
-    assert r.returncode == 0, r.stderr[-3000:]
-    ev = [e for e in read_events(tmp_path / "run" / "events.jsonl") if e["ev"] == "packet"]
-    d12 = {e["delay"] for e in ev if (e["src"], e["dst"]) == (1, 2)}
-    d21 = {e["delay"] for e in ev if (e["src"], e["dst"]) == (2, 1)}
-    assert d12 == {0.5} and d21 == {0.1}
-    fates31 = [e["fate"] for e in ev if (e["src"], e["dst"]) == (3, 1)]
-    lost = fates31.count("lost_random") / len(fates31)
-    assert 0.3 < lost < 0.7  # seeded run; a fresh seed leaves this band with probability < 2 % (40 packets)
-    assert all(e["fate"] == "delivered" for e in ev if (e["src"], e["dst"]) != (3, 1))
-
-
-def test_heterogeneous_agents_sample_on_their_own_periods(tmp_path):
-    r = up(str(lean(tmp_path, "scenarios/hetero.toml")), tmp_path / "run", 2.0)
-    assert r.returncode == 0, r.stderr[-3000:]
-    ev = read_events(tmp_path / "run" / "events.jsonl")
-    solves = {i: sum(1 for e in ev if e["ev"] == "control" and e["id"] == i) for i in (1, 2, 3)}
-    assert solves == {1: 20, 2: 10, 3: 40}  # 2 s at T = 0.1, 0.2 and 0.05
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert s["solver_failures"] == 0 and s["collisions"] == 0
-    # The unicycle's plans (T = 0.05, 41 samples) and the slow AUV's (T = 0.2, 11) reach the others.
-    sizes = {e["src"]: e["np"] for e in ev if e["ev"] == "packet"}
-    assert sizes == {1: 21, 2: 11, 3: 41}
-
-
-def test_agents_sample_on_their_own_clocks_and_estimate_offsets(tmp_path, triangle):
-    """triangle.toml: agent 2's clock leads by 0.73 s and runs 2e-4 fast, agent 3's lags by 1.21 s."""
-    r = up(str(triangle), tmp_path / "run", 2.0)
-    assert r.returncode == 0, r.stderr[-3000:]
-    sc = load_any("scenarios/triangle.toml")
-    ev = read_events(tmp_path / "run" / "events.jsonl")
-    h = 0.01  # the supervisor's plant step: instants fall on its grid
-    for a in sc.agents:
-        got = [e["t"] for e in ev if e["ev"] == "control" and e["id"] == a.id][:5]
-        k0 = int(np.ceil(a.clock.offset / 0.1 - 1e-9))
-        want = [round(((k0 + k) * 0.1 - a.clock.offset) / (1 + a.clock.drift) / h) * h for k in range(5)]
-        np.testing.assert_allclose(got, want, atol=1e-9)
-    s = json.loads((tmp_path / "run" / "summary.json").read_text())
-    # Lockstep hands each agent its beacon without delay: the estimate is exact to rounding.
-    assert s["clock_sync"]["offset_error_max"] <= 1e-9
-    assert s["packets"]["delivered"] > 0 and s["solver_failures"] == 0
 
 
 def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):

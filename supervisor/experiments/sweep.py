@@ -26,7 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from supervisor.scenario.schema import load_any, load_fleet, read_document, validate
+from supervisor.scenario.files import load_any, load_fleet, read_document, validate
 
 # Summary fields of a table row (dotted paths into summary.json).
 COLUMNS = ("min_separation", "r_min", "collisions", "constraint_violations", "formation_error.rms_after_settle",

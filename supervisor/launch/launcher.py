@@ -179,7 +179,7 @@ def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
     what = "killed by its fault schedule" if fleet.supervisor_killed else "died"
     sys.stderr.write(f"dnmpc up: supervisor (pid {sup.pid}) {what}, exit code {sup.returncode}; the agents "
                      f"fall back and exit within their timeout of {supervisor_timeout:.0f} s\n")
-    fleet.wait_agents(supervisor_timeout + STOP_GRACE_S)
+    fleet.wait_agents(supervisor_timeout + AGENTS_STOP_S)  # they exit by themselves; a loaded machine is slow
     fleet.handle()
     return 0 if fleet.supervisor_killed else 1
 

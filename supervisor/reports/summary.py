@@ -10,6 +10,7 @@ import numpy as np
 
 from bus.codecs import codec_from_spec
 from supervisor.runtime.recorder import read_events
+from supervisor.scenario.resolve import settings
 
 SETTLE_FRACTION = 0.3  # formation error "after settling": the last 70 % of the run
 
@@ -48,8 +49,8 @@ def small_gain_margins(events: list[dict], scenario) -> dict[int, tuple[np.ndarr
     for i, js in scenario.receives_from().items():
         if not js or i not in costs:
             continue
-        spec = next(a for a in scenario.agents if a.id == i)
-        T, Np = spec.T or d.T, spec.Np or d.Np
+        own = settings(scenario, i)
+        T, Np = own.T, own.Np
         L_gw = information_lipschitz(T)
         lam_S = float(np.linalg.eigvalsh(scenario.cooperation_weight(i)).max())
         c = GainConstants(k=d.small_gain_k, L_gw=L_gw, L_qw=lam_S * L_gw**2 * w_max, Np=Np)
@@ -192,7 +193,7 @@ def finish_summary(out: Path, name: str, seed: int, clock: str, processes: list[
 def regenerate(out: Path) -> dict | None:
     """Recompute the derived fields of a run's summary from its event log and the scenario copy the
     supervisor left (`dnmpc report`); the counters only the supervisor kept stay as they were."""
-    from supervisor.scenario.schema import load_any
+    from supervisor.scenario.files import load_any
 
     path = out / "summary.json"
     scen = next((out / f for f in ("scenario.toml", "scenario.json") if (out / f).exists()), None)

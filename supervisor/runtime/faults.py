@@ -3,7 +3,20 @@ and the record of every fault for the summary (a restarted agent's rejoin time a
 
 from __future__ import annotations
 
+import logging
+import os
+import signal
+import time
+from collections.abc import Callable
+
+from bus import events
+from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.recorder import Recorder
+
+log = logging.getLogger("dnmpc.supervisor")
+
+READY_TIMEOUT_S = 60.0  # for agents to come up: at the start and after a restart
+FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 
 def schedule(faults: tuple) -> list[tuple[float, str, object]]:
@@ -15,8 +28,12 @@ def schedule(faults: tuple) -> list[tuple[float, str, object]]:
 
 
 class Faults:
-    def __init__(self, faults: tuple, rec: Recorder):
-        self.rec = rec
+    """``down(i, record)`` and ``up(i, t, action)`` are the supervisor's: what it does to a vehicle
+    whose agent goes down or comes back."""
+
+    def __init__(self, faults: tuple, rec: Recorder, live: Liveliness, wall: bool,
+                 down: Callable[[int, dict], None], up: Callable[[int, float, str], None]):
+        self.rec, self.live, self.wall, self._down, self._up = rec, live, wall, down, up
         self.pending = schedule(faults)
         self.down: set[int] = set()
         self.log: list[dict] = []
@@ -51,3 +68,43 @@ class Faults:
         record = self.rejoining.pop(i, None)
         if record is not None:
             record["rejoin_s"] = t - record["t"]
+
+    def act(self, t: float, ids: list[int]) -> float:
+        """The faults due by t, then the liveliness of every agent; the wall seconds stalled."""
+        stalled = sum(self._apply(kind, f, t) for kind, f in self.due(t))
+        present = self.live.watch()
+        for i in sorted((set(ids) - present) - self.down):  # gone without a schedule: down until back
+            self.lost(i, t)
+        for i in sorted(self.down & present):  # back: restarted (wall clock), or by its container's policy
+            self._up(i, t, "restart_agent" if i in self.restarting else "agent_back")
+        return stalled
+
+    def lost(self, i: int, t: float) -> None:
+        log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
+        self._down(i, {"t": t, "action": "agent_lost", "id": i})
+
+    def _apply(self, kind: str, f, t: float) -> float:
+        if kind in ("kill", "restart"):  # `dnmpc up` does it; in lockstep we wait until its token says so
+            log.info("supervisor: fault: %s agent %d at t %.2f s", kind, f.id, t)
+            events.emit(events.FaultRequest(action=kind, id=f.id, t=t))
+            if kind == "kill":
+                if not self.wall:
+                    self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
+                self._down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
+                return 0.0
+            self.restarting.add(f.id)
+            if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
+                self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
+                self._up(f.id, t, "restart_agent")
+            return 0.0
+        if kind == "stall_supervisor":
+            log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
+            self.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
+            time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
+            return f.seconds
+        log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
+        self.rec.event("fault", t=t, action="kill_supervisor")
+        self.rec.close()  # the log up to here survives
+        events.emit(events.SupervisorKill(t=t))
+        os.kill(os.getpid(), signal.SIGKILL)
+        return 0.0  # not reached

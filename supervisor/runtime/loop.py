@@ -20,25 +20,22 @@ from __future__ import annotations
 import logging
 import math
 import os
-import signal
 import time
 
 from bus import events
 from bus.keys import RunKeys
 from bus.messages import (
-    SUPERVISOR_LOST,
     Beacon,
     Measurement,
-    MessageError,
-    decode_control,
     encode_beacon,
     encode_measurement,
 )
-from bus.session import Inbox, connector, listener, open_session, publisher
+from bus.session import connector, listener, open_session
+from bus.transport import Inbox, Transport, ZenohTransport
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.config import SupervisorConfig
-from supervisor.runtime.counters import Counters, spread
-from supervisor.runtime.faults import Faults
+from supervisor.runtime.controls import Controls, spread
+from supervisor.runtime.faults import READY_TIMEOUT_S, Faults
 from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.network.emulator import Emulator
 from supervisor.runtime.plant import Plants
@@ -46,17 +43,15 @@ from supervisor.runtime.recorder import Recorder
 
 log = logging.getLogger("dnmpc.supervisor")
 
-READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
-FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 
 class Supervisor:
     """One run: the clock and the transport around the plants, the emulator and the faults."""
 
-    def __init__(self, cfg: SupervisorConfig, session):
+    def __init__(self, cfg: SupervisorConfig, transport: Transport):
         self.cfg = cfg
         self.keys = keys = RunKeys(cfg.run)
         self.ids = [p.id for p in cfg.plants]
@@ -64,17 +59,16 @@ class Supervisor:
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
         self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec)
-        self.faults = Faults(cfg.faults, self.rec)
-        self.counters = Counters()
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
-        self.inbox = Inbox(session, keys.plans(), keys.controls())
-        self.measure = {i: publisher(session, keys.measure(i)) for i in self.ids}
-        self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
-        self.beacon = publisher(session, keys.clock())
-        self.live = Liveliness(session, keys)
-        self.token = session.liveliness().declare_token(keys.alive("supervisor"))  # agents watch it
-        self.awaiting: dict[int, int] = {}  # wall: agent -> step of its measurement not yet answered
+        self.inbox = Inbox(transport, keys.plans(), keys.controls())
+        self.measure = {i: transport.publisher(keys.measure(i)) for i in self.ids}
+        self.deliver = {i: transport.publisher(keys.deliver(i)) for i in self.ids}
+        self.beacon = transport.publisher(keys.clock())
+        self.live = Liveliness(transport, keys)
+        self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up)
+        self.controls = Controls(cfg, self.plants, self.faults, self.rec)
+        self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
@@ -83,83 +77,23 @@ class Supervisor:
     def _take_down(self, i: int, record: dict) -> None:
         self.plants.u[i] = self.plants.safe(i)
         self.announced[i] = 0
-        self.awaiting.pop(i, None)
+        self.controls.awaiting.pop(i, None)
         self.faults.take_down(i, record)
 
     def _bring_up(self, i: int, t: float, action: str) -> None:
         self.announced[i] = 0  # it takes only what is delivered from now on
         self.faults.bring_up(i, t, action)
 
-    def _lost(self, i: int, t: float) -> None:
-        log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
-        self._take_down(i, {"t": t, "action": "agent_lost", "id": i})
-
-    def _apply_fault(self, kind: str, f, t: float) -> None:
-        if kind in ("kill", "restart"):  # `dnmpc up` does it; in lockstep we wait until its token says so
-            log.info("supervisor: fault: %s agent %d at t %.2f s", kind, f.id, t)
-            events.emit(events.FaultRequest(action=kind, id=f.id, t=t))
-            if kind == "kill":
-                if not self.wall:
-                    self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
-                self._take_down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
-                return
-            self.faults.restarting.add(f.id)
-            if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
-                self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
-                self._bring_up(f.id, t, "restart_agent")
-        elif kind == "stall_supervisor":
-            log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
-            self.faults.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
-            time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
-            self.run0 += f.seconds  # wall clock: the world paused with it, the agents' clocks too
-            self.epoch += f.seconds
-        else:
-            log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
-            self.rec.event("fault", t=t, action="kill_supervisor")
-            self.rec.close()  # the log up to here survives
-            events.emit(events.SupervisorKill(t=t))
-            os.kill(os.getpid(), signal.SIGKILL)
-
-    def _faults_and_liveliness(self, t: float) -> None:
-        for kind, f in self.faults.due(t):
-            self._apply_fault(kind, f, t)
-        present, down = self.live.watch(), self.faults.down
-        for i in sorted((set(self.ids) - present) - down):  # gone without a schedule: down until back
-            self._lost(i, t)
-        for i in sorted(down & present):  # back: restarted (wall clock), or by its container's policy
-            self._bring_up(i, t, "restart_agent" if i in self.faults.restarting else "agent_back")
-
     # -- messages ----------------------------------------------------------------------------------
 
     def _handle(self, item, t: float, n: int) -> tuple[str, int]:
         """A plan (carried along the graph) or a control (applied now); returns what it was."""
         key, data = item
-        sender = self.keys.parse_id(key)
-        if "/plan/" in key:
+        kind, sender = self.keys.classify(key)
+        if kind == "plan":
             self.net.carry(sender, data, t)
             return "plan", sender
-        try:
-            c = decode_control(data)
-        except MessageError as exc:
-            self.net.stats["rejected"] += 1
-            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
-            return "bad", sender
-        if sender in self.faults.down:  # the last word of a killed process: its vehicle stays without thrust
-            return "late", sender
-        self.plants.apply(sender, c.u)
-        if c.source == SUPERVISOR_LOST:  # unasked: the agent's safe stop on our silence; not an answer
-            self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=0.0, cost=None,
-                           late=False)
-            return "unasked", sender
-        self.faults.answered(sender, t)
-        if self.awaiting.get(sender) == c.step:
-            del self.awaiting[sender]
-        ps, h = self.cfg.plants[self.ids.index(sender)], self.cfg.h
-        late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
-        self.counters.answer(c, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
-        self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
-        return "control", sender
+        return self.controls.handle(sender, data, t, n), sender
 
     def _ask(self, due: list[int], t: float, n: int) -> None:
         """Measurements to the agents due; in lockstep, wait until each has sent its plan and control."""
@@ -169,9 +103,8 @@ class Supervisor:
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
-        if self.wall:  # an instant whose predecessor is still unanswered is a miss: every one of a stall
-            self.counters.deadline_misses += sum(i in self.awaiting for i in due)
-            self.awaiting.update({i: n for i in due})
+        if self.wall:
+            self.controls.asked(due, n)
             return
         waiting = {("plan", i) for i in due} | {("control", i) for i in due}
         asked = time.monotonic()
@@ -181,7 +114,7 @@ class Supervisor:
                 waiting.discard(self._handle(item, t, n))
                 continue
             for i in sorted({i for _, i in waiting} - self.live.watch()):  # died while solving
-                self._lost(i, t)
+                self.faults.lost(i, t)
                 waiting -= {("plan", i), ("control", i)}
             if waiting and time.monotonic() - asked > ANSWER_TIMEOUT_S:
                 raise RuntimeError(f"supervisor: no answer from agents {sorted({i for _, i in waiting})} "
@@ -209,7 +142,9 @@ class Supervisor:
                                                      epoch=self.epoch, rtf=cfg.rtf)))
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
-        self._faults_and_liveliness(t)
+        stalled = self.faults.act(t, self.ids)
+        self.run0 += stalled  # wall clock: the world paused with the supervisor, the agents' clocks too
+        self.epoch += stalled
         for dst, data in self.net.release(t, self.faults.down):
             self.deliver[dst].put(data)
             self.announced[dst] += 1
@@ -240,6 +175,7 @@ class Supervisor:
             self.measure[i].put(encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
+        self.live.close()
         self.token.undeclare()
         self.rec.event("stop", t=t_end)
         self.rec.close()
@@ -250,14 +186,15 @@ class Supervisor:
         return {
             "sim_time_s": sim_s, "wall_time_s": wall_s, "min_separation": p.min_sep, "r_min": self.cfg.r_min,
             "collisions": int(p.collisions), "constraint_violations": int(p.violations),
-            "packets": self.net.stats, "delay_s": spread(d), **self.counters.core(), "faults": self.faults.log,
+            "packets": {**self.net.stats, "rejected": self.net.stats["rejected"] + self.controls.rejected},
+            "delay_s": spread(d), **self.controls.core(), "faults": self.faults.log,
         }
 
 
 def main(cfg: SupervisorConfig) -> int:
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
     with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
-        core = Supervisor(cfg, session).run()
+        core = Supervisor(cfg, ZenohTransport(session)).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",

@@ -15,23 +15,17 @@ from agents.reference import WaypointPath
 from bus.clock import LocalClock
 from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
-from supervisor.scenario.schema import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
+from supervisor.scenario.resolve import FLEET_CONSTRAINED_STATES, fleet_model, settings
+from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 # Fine integration step of the true plants; every agent's T must be a multiple of it.
 PLANT_STEP_S = 0.01
 
 
-def _spec(sc: FleetScenario, agent_id: int):
-    for a in sc.agents:
-        if a.id == agent_id:
-            return a
-    raise ScenarioError(f"{sc.name}: --id {agent_id}: no such agent (ids {[a.id for a in sc.agents]})")
-
-
 def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
-    a = _spec(sc, agent_id)
-    d = sc.defaults
-    model = fleet_model(sc, a)
+    own = settings(sc, agent_id)
+    a, d = own.spec, sc.defaults
+    model = fleet_model(sc, agent_id)
     nz = model.nz
     Q = np.diag(d.Q)
     neighbours = tuple(sc.receives_from()[agent_id])
@@ -46,7 +40,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
     # AUV only: its state is the fleet output z, the gain's coordinates (decisions D17)
     K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.name == "auv" else None
     return AgentConfig(
-        id=agent_id, run=run, endpoint=endpoint, model=model, Np=a.Np or d.Np, Nc=a.Nc or d.Nc, Q=Q,
+        id=agent_id, run=run, endpoint=endpoint, model=model, Np=own.Np, Nc=own.Nc, Q=Q,
         R=R, S=tuple(S), K=K, neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
         reference=WaypointPath(sc.reference.waypoints, sc.reference.speed, turn_radius=sc.reference.turn_radius),
         u_cruise=u_cruise,
@@ -62,12 +56,11 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
                       through_router: bool = False) -> SupervisorConfig:
     plants = []
     for a in sc.agents:
-        model = fleet_model(sc, a)
+        model, own = fleet_model(sc, a.id), settings(sc, a.id)
         ratio = model.T / PLANT_STEP_S
         if abs(ratio - round(ratio)) > 1e-9:
             raise ScenarioError(f"{sc.name}: agents[{a.id}].T: {model.T} is not a multiple of {PLANT_STEP_S} s")
-        plant = build_model(a.model or sc.defaults.model, PLANT_STEP_S,
-                            {**sc.defaults.params, **a.params, **sc.defaults.plant, **a.plant})  # mismatch
+        plant = build_model(own.model, PLANT_STEP_S, own.plant)  # the true parameters: mismatch
         x0 = np.asarray(a.x0, dtype=float)
         if x0.shape != (model.n,):
             raise ScenarioError(f"{sc.name}: agents[{a.id}].x0: expected {model.n} numbers, got {x0.size}")

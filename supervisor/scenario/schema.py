@@ -7,13 +7,10 @@ fleet scenarios extend it with agents, graph, formation and network.
 from __future__ import annotations
 
 import itertools
-import json
 import math
-import tomllib
-from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from agents.design.lipschitz import Measure
 
@@ -78,42 +75,6 @@ class Scenario(_Strict):
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names the file and the field."""
-
-
-def load_scenario(path: str | Path) -> Scenario:
-    """A single-system scenario (see load_any for either kind)."""
-    sc = load_any(path)
-    if not isinstance(sc, Scenario):
-        raise ScenarioError(f"{path}: a fleet scenario where a single-system one is needed")
-    return sc
-
-
-def design_inputs(sc: Scenario):
-    """The scenario as the offline design's inputs (agents know nothing of scenario files)."""
-    from agents.design.pipeline import DesignInputs
-    from agents.models import build_model
-
-    a, d = sc.agent, sc.design
-    model = build_model(a.model, a.T, a.params)
-    plant = build_model(a.model, a.T, {**a.params, **a.plant})
-    n, m = model.n, model.m
-
-    def vec(name, v, size):
-        arr = np.asarray(v, dtype=float)
-        if arr.shape != (size,):
-            raise ScenarioError(f"{sc.name}: {name}: expected {size} numbers, got {len(v)}")
-        return arr
-
-    return DesignInputs(
-        model=model, plant=plant, Np=a.Np, Nc=a.Nc, Q=np.diag(vec("agent.Q", a.Q, n)),
-        R=np.diag(vec("agent.R", a.R, m)), S=np.diag(vec("agent.S", a.S or [0.0] * n, n)),
-        x0=vec("agent.x0", a.x0, n), xi_x=d.xi_x, xi_w=d.xi_w, e_x_rel=d.e_x_rel, e_w_rel=d.e_w_rel,
-        L_fw=d.L_fw, L_gw=d.L_gw, w_max=vec("design.w_max", d.w_max, n), lipschitz_measure=d.lipschitz_measure,
-        S_tilde_factor=d.S_tilde_factor, terminal_level=d.terminal_level,
-        M_x_max=vec("design.M_x_max", d.M_x_max, n), M_u_max=vec("design.M_u_max", d.M_u_max, m),
-        boundary_points=d.boundary_points, disturbance_decay=sc.disturbance.decay,
-        phi_max=sc.disturbance.phi_max, steps=sc.online.steps, seed=sc.seed,
-    )
 
 
 # ---- fleet scenarios (Examples 5.6.1, 5.6.2) --------------------------------------------
@@ -320,73 +281,3 @@ class FleetScenario(_Strict):
             for j in js:
                 A[ids.index(i), ids.index(j)] = 1.0
         return ids, A
-
-
-def read_document(path: str | Path) -> dict:
-    """A scenario file's document, unvalidated: TOML, or the same structure as JSON (what
-    `dnmpc sweep` writes for each grid cell)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    try:
-        return json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise ScenarioError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'} ({exc})") from None
-
-
-def load_any(path: str | Path) -> Scenario | FleetScenario:
-    """Load a single-system or a fleet scenario (a fleet file has [[agents]])."""
-    return validate(read_document(path), str(path))
-
-
-def load_fleet(path: str | Path) -> FleetScenario:
-    """A fleet scenario (see load_any for either kind)."""
-    sc = load_any(path)
-    if not isinstance(sc, FleetScenario):
-        raise ScenarioError(f"{path}: a single-system scenario where a fleet one is needed (`dnmpc design` runs it)")
-    return sc
-
-
-def validate(data: dict, where: str) -> Scenario | FleetScenario:
-    """A scenario document (a fleet one has [[agents]]) validated; the first fault is one line
-    naming its field, prefixed by ``where``."""
-    model = FleetScenario if "agents" in data else Scenario
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        e = exc.errors()[0]
-        field = ".".join(str(p) for p in e["loc"])
-        if not field:  # a whole-scenario check (the fault schedule): its message names the field
-            raise ScenarioError(f"{where}: {e['msg'].removeprefix('Value error, ')}") from None
-        value = f" (got {e['input']!r})" if "input" in e and not isinstance(e["input"], dict) else ""
-        raise ScenarioError(f"{where}: {field}: {e['msg']}{value}") from None
-
-
-def fleet_design_inputs(sc: FleetScenario, agent_id: int):
-    """One agent of a fleet scenario as Algorithm 8's inputs."""
-    from agents.design.fleet import FleetAgentInputs
-
-    models = {a.id: fleet_model(sc, a) for a in sc.agents}
-    if agent_id not in models:
-        raise ScenarioError(f"{sc.name}: --agent {agent_id}: no such agent (ids {sorted(models)})")
-    spec = next(a for a in sc.agents if a.id == agent_id)
-    u = sc.uncertainty
-    return FleetAgentInputs(
-        id=agent_id, model=models[agent_id], Np=spec.Np or sc.defaults.Np, Nc=spec.Nc or sc.defaults.Nc,
-        neighbours={j: models[j] for j in sc.receives_from()[agent_id]},
-        constrained_states=FLEET_CONSTRAINED_STATES.get(models[agent_id].name, ()),
-        xi_x=u.xi_x, e_x=u.e_x, e_w=u.e_w, xi_N=u.xi_N, delta_bar=sc.delta_bar,
-    )
-
-
-def fleet_model(sc: FleetScenario, a: FleetAgent):
-    from agents.models import build_model
-
-    return build_model(a.model or sc.defaults.model, a.T or sc.defaults.T, {**sc.defaults.params, **a.params})
-
-
-# States with box constraints that can become active in a fleet OCP: the AUV's
-# turn rate (positions, heading and speeds are bounded only nominally).
-FLEET_CONSTRAINED_STATES = {"auv": (5,), "unicycle": ()}

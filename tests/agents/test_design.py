@@ -14,7 +14,9 @@ from agents.design.pipeline import design
 from agents.design.small_gain import GainConstants, gain, has_spanning_tree, laplacian, margins, strongly_connected
 from agents.design.terminal_set import LMI_TOL, Polytope, accepted, terminal_lmi, vertex_systems
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
-from supervisor.scenario.schema import ScenarioError, design_inputs, load_any, load_scenario
+from supervisor.scenario.files import load_any, load_scenario
+from supervisor.scenario.resolve import design_inputs
+from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
 SCENARIO = "scenarios/oscillator.toml"

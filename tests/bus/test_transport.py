@@ -10,7 +10,8 @@ import pytest
 
 from bus.keys import RunKeys
 from bus.packet import decode_packet, encode_packet
-from bus.session import Inbox, connector, listener, open_session, publisher
+from bus.session import connector, listener, open_session, publisher
+from bus.transport import Inbox, ZenohTransport
 from tests.bus.test_packet import make_packet
 
 READY_TIMEOUT_S = 20.0
@@ -34,7 +35,7 @@ def test_keys_are_built_in_one_place():
 def test_inbox_times_out_and_drains(endpoint):
     keys = RunKeys("inbox")
     with open_session(listener(endpoint)) as a, open_session(connector(endpoint)) as b:
-        inbox = Inbox(b, keys.plans())
+        inbox = Inbox(ZenohTransport(b), keys.plans())
         pub = publisher(a, keys.plan(5))
         assert inbox.get(timeout=0.05) is None
         # Subscriptions propagate asynchronously: publish until the first arrives.
@@ -60,7 +61,7 @@ def test_two_process_exchange(endpoint):
     """A child OS process decodes each packet and echoes it; order and content survive."""
     keys = RunKeys("twoproc")
     with open_session(listener(endpoint)) as session:
-        pongs = Inbox(session, keys.deliver(0))
+        pongs = Inbox(ZenohTransport(session), keys.deliver(0))
         ping = publisher(session, keys.plan(1))
         ready = session.liveliness().declare_subscriber(keys.alive("bench", 1), history=True)
         child = subprocess.Popen([sys.executable, "-m", "benchmarks.bus", "--echo", endpoint, "--run", keys.run])

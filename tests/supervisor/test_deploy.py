@@ -17,7 +17,7 @@ import zenoh
 from supervisor.cli import app
 from supervisor.deploy_files import PORT, SCENARIO_PATH, compose_files, k8s_files, write_sweep_job
 from supervisor.experiments.sweep import cells, parse_param
-from supervisor.scenario.schema import load_any
+from supervisor.scenario.files import load_any
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"

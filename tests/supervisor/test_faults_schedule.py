@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from supervisor.scenario.schema import ScenarioError, load_any
+from supervisor.scenario.files import load_any
+from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from supervisor.runtime.network.link_model import Burst, Fate, LinkModel
+from supervisor.scenario.files import load_any
 from supervisor.scenario.fleet_config import supervisor_config
-from supervisor.scenario.schema import ScenarioError, load_any
+from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
 N = 200_000  # packets per statistic: the binomial standard error of a rate near 0.2 is 1e-3
