@@ -80,7 +80,8 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
     assert (out / "scenario.toml").read_text() == v5.read_text()  # what ran is kept
     copy = tmp_path / "run"
     shutil.copytree(out, copy)
-    spoiled = {**s, "formation_error": None, "small_gain": None, "compression": {"max_error": 0.5}, "faults": []}
+    spoiled = {**s, "formation_error": {"final": None, "rms_after_settle": None}, "small_gain": {},
+               "compression": {"codec": "raw64", "ratio": None, "max_error": 0.5}, "faults": []}
     (copy / "summary.json").write_text(json.dumps(spoiled))
     (copy / "small_gain.json").unlink()
     (copy / "small_gain.png").unlink()

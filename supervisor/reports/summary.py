@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from bus.codecs import codec_from_spec
+from supervisor.reports.summary_schema import PartialSummary, Process, Summary, read_summary
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.resolve import settings
 
@@ -129,30 +129,19 @@ def derived(out: Path, scenario, events: list[dict], process_faults: list[dict])
     }
 
 
-def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> dict:
+def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, processes: list[dict]) -> Summary:
+    """The supervisor's summary of a finished run: its counters and what derives from the log."""
     events = read_events(out / "events.jsonl")
     d = derived(out, scenario, events, core["faults"])
     d["compression"]["max_error"] = core["codec_max_error"]
-    summary = {
-        "scenario": scenario.name, "seed": seed, "clock": clock, "n_agents": len(scenario.agents),
+    summary = Summary(
+        scenario=scenario.name, seed=seed, clock=clock, n_agents=len(scenario.agents),
         **{k: core[k] for k in ("sim_time_s", "wall_time_s", "min_separation", "r_min", "collisions",
-                                "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures")},
-        "solves": core["solves"],
-        "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
-        "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
-        **d,
-        "processes": processes,
-        "complete": True,
-    }
-    write_atomic(out / "summary.json", summary)
+                                "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures",
+                                "solves", "deadline_misses")},
+        clock_sync={"offset_error_max": core["clock_offset_error_max"]}, **d, processes=processes)
+    summary.write(out / "summary.json")
     return summary
-
-
-def write_atomic(path: Path, summary: dict) -> None:
-    """Whole or not at all: a reader (or a kill) never sees half a summary."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(summary, indent=1) + "\n")
-    os.replace(tmp, path)
 
 
 def merged_faults(faults: list[dict], actions: list[dict], safe_stops: list[dict]) -> list[dict]:
@@ -177,20 +166,21 @@ def finish_summary(out: Path, name: str, seed: int, clock: str, processes: list[
     out; without a summary (the supervisor died), what the event log knows, marked incomplete."""
     path = out / "summary.json"
     if path.exists():
-        summary = json.loads(path.read_text())
+        summary = read_summary(path)
     elif (out / "events.jsonl").exists():
         events = read_events(out / "events.jsonl")
-        summary = {"scenario": name, "seed": seed, "clock": clock, "complete": False,
-                   "sim_time_s": max((e["t"] for e in events if "t" in e), default=0.0),
-                   "faults": [{k: v for k, v in e.items() if k != "ev"} for e in events if e["ev"] == "fault"]}
+        summary = PartialSummary(
+            scenario=name, seed=seed, clock=clock, processes=[],
+            sim_time_s=max((e["t"] for e in events if "t" in e), default=0.0),
+            faults=[{k: v for k, v in e.items() if k != "ev"} for e in events if e["ev"] == "fault"])
     else:
         return
-    summary["faults"] = merged_faults(summary.get("faults", []), actions, safe_stops)
-    summary["processes"] = processes
-    write_atomic(path, summary)
+    summary.faults = merged_faults(summary.faults, actions, safe_stops)
+    summary.processes = [Process(**p) for p in processes]
+    summary.write(path)
 
 
-def regenerate(out: Path) -> dict | None:
+def regenerate(out: Path) -> Summary | PartialSummary | None:
     """Recompute the derived fields of a run's summary from its event log and the scenario copy the
     supervisor left (`dnmpc report`); the counters only the supervisor kept stay as they were."""
     from supervisor.scenario.files import load_any
@@ -199,12 +189,12 @@ def regenerate(out: Path) -> dict | None:
     scen = next((out / f for f in ("scenario.toml", "scenario.json") if (out / f).exists()), None)
     if not path.exists() or scen is None or not (out / "events.jsonl").exists():
         return None
-    summary = json.loads(path.read_text())
-    if summary.get("complete") is False:  # the supervisor was killed: nothing to recompute against
+    summary = read_summary(path)
+    if not summary.complete:  # the supervisor was killed: nothing to recompute against
         return summary
-    process_faults = [f for f in summary.get("faults", []) if f["action"] not in NETWORK_FAULTS]
+    process_faults = [f for f in summary.faults if f["action"] not in NETWORK_FAULTS]
     d = derived(out, load_any(scen), read_events(out / "events.jsonl"), process_faults)
-    d["compression"]["max_error"] = summary.get("compression", {}).get("max_error")
-    summary.update(d)
-    write_atomic(path, summary)
+    d["compression"]["max_error"] = summary.compression.max_error
+    summary = Summary.model_validate({**summary.model_dump(), **d})
+    summary.write(path)
     return summary

@@ -198,7 +198,7 @@ def main(cfg: SupervisorConfig) -> int:
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
-             s["scenario"], s["sim_time_s"], s["wall_time_s"], s["min_separation"], s["r_min"], s["collisions"],
-             s["packets"])
+             s.scenario, s.sim_time_s, s.wall_time_s, s.min_separation, s.r_min, s.collisions,
+             s.packets.model_dump())
     events.emit(events.Summary(path=str(cfg.out / "summary.json"), complete=True))
     return 0

@@ -1,0 +1,109 @@
+"""summary.json as types (ARCHITECTURE.md's contract): validated where it is written and read, so a
+field is never missing or misspelt by one of its writers."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, field_serializer
+
+
+class _Part(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Spread(_Part):
+    p50: float | None
+    p95: float | None
+    max: float | None
+
+
+class Packets(_Part):
+    sent: int
+    delivered: int
+    lost_threshold: int
+    lost_random: int
+    lost_link: int
+    rejected: int
+    lost_down: int  # due while the receiving agent was down
+
+
+class ClockSync(_Part):
+    offset_error_max: float | None
+
+
+class FormationError(_Part):
+    final: float | None
+    rms_after_settle: float | None
+
+
+class Compression(_Part):
+    codec: str
+    ratio: float | None
+    max_error: float | None
+
+
+class Process(_Part):
+    role: str
+    id: int
+    pid: int
+    exit_code: int | None = None  # None: still running when the summary was written
+    first_solve_s: float | None = None  # an agent's, from its OS start, as it reported it
+    peak_rss_mb: float | None = None
+
+
+class _Written(_Part):
+    @field_serializer("processes", check_fields=False)
+    def _processes(self, processes: list[Process]) -> list[dict]:
+        return [p.model_dump(exclude_none=True) for p in processes]
+
+    def write(self, path: Path) -> None:
+        """Whole or not at all (a temp file renamed): a reader or a kill never sees half a summary."""
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.model_dump(), indent=1) + "\n")
+        os.replace(tmp, path)
+
+
+class Summary(_Written):
+    """A finished run's, written by the supervisor (complete: true)."""
+    scenario: str
+    seed: int
+    clock: str
+    n_agents: int
+    sim_time_s: float
+    wall_time_s: float
+    min_separation: float
+    r_min: float
+    collisions: int  # samples of any pair below r_min
+    constraint_violations: int
+    packets: Packets
+    delay_s: Spread
+    solve_ms: Spread
+    solver_failures: int
+    solves: int
+    clock_sync: ClockSync
+    deadline_misses: int  # 0 in lockstep: simulated time waits for every solve
+    formation_error: FormationError
+    compression: Compression
+    small_gain: dict
+    faults: list[dict]
+    processes: list[Process]
+    complete: bool = True
+
+
+class PartialSummary(_Written):
+    """What the event log knows of a run whose supervisor died (complete: false)."""
+    scenario: str
+    seed: int
+    clock: str
+    sim_time_s: float
+    faults: list[dict]
+    processes: list[Process]
+    complete: bool = False
+
+
+def read_summary(path: Path) -> Summary | PartialSummary:
+    data = json.loads(path.read_text())
+    return (Summary if data.get("complete") else PartialSummary).model_validate(data)
