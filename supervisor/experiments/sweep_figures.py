@@ -9,7 +9,6 @@ threshold Delta_bar = R_min / v_max [5.23] is marked.
 from __future__ import annotations
 
 import json
-import math
 from collections import defaultdict
 from pathlib import Path
 
@@ -18,20 +17,17 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display on servers and in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy.stats import binomtest  # noqa: E402
 
 from supervisor.reports.design_figures import save  # noqa: E402
 
-Z95 = 1.959964
-
 
 def wilson(k: int, n: int) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k / n."""
+    """95 % Wilson score interval of a proportion k / n (no runs: nothing is known)."""
     if n == 0:
         return 0.0, 1.0
-    p = k / n
-    centre = (p + Z95**2 / (2 * n)) / (1 + Z95**2 / n)
-    half = Z95 * math.sqrt(p * (1 - p) / n + Z95**2 / (4 * n * n)) / (1 + Z95**2 / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _lost_fraction(r: dict) -> float | None:

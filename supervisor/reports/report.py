@@ -33,19 +33,10 @@ def _states(events):
     return np.array(t), {k: np.array(v) for k, v in sorted(xs.items())}
 
 
-def write_report(run_dir: Path) -> list[Path]:
-    run_dir = Path(run_dir)
-    events = read_events(run_dir / "events.jsonl")
-    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
-    t, xs = _states(events)
-    if not len(t):
-        raise ValueError(f"{run_dir}: the event log holds no recorded state")
-    ids = list(xs)
-    files = []
-
+def _trajectory(run_dir: Path, t, xs: dict) -> Path:
+    """Positions with heading arrows."""
     fig, ax = plt.subplots(figsize=(8, 6))
-    for i in ids:
-        x = xs[i]
+    for i, x in xs.items():
         (line,) = ax.plot(x[:, 0], x[:, 1], lw=1.2, label=f"agent {i}")
         ax.plot(*x[0, :2], "o", color=line.get_color())
         k = slice(0, None, MARK_EVERY)
@@ -54,11 +45,13 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.set_title("Fleet trajectory (circles: initial positions; arrows: heading)")
     ax.legend()
-    files.append(save(fig, run_dir / "trajectory.png"))
+    return save(fig, run_dir / "trajectory.png")
 
+
+def _states_figure(run_dir: Path, t, xs: dict) -> Path:
+    """Heading, turn rate and speed over time."""
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i in ids:
-        x = xs[i]
+    for i, x in xs.items():
         axs[0].plot(t, np.rad2deg(x[:, 2]), label=f"agent {i}")
         if x.shape[1] >= 6:  # rates are states of the AUV only (a unicycle's are its inputs)
             axs[1].plot(t, np.rad2deg(x[:, 5]))
@@ -68,9 +61,13 @@ def write_report(run_dir: Path) -> list[Path]:
     axs[2].set_ylabel("speed")
     axs[2].set_xlabel("t (s)")
     axs[0].legend(fontsize=7)
-    files.append(save(fig, run_dir / "states.png"))
+    return save(fig, run_dir / "states.png")
 
+
+def _distances(run_dir: Path, t, xs: dict, summary: dict) -> Path:
+    """Every pair's distance against R_min."""
     fig, ax = plt.subplots(figsize=(8, 4))
+    ids = list(xs)
     for a in range(len(ids)):
         for b in range(a + 1, len(ids)):
             ax.plot(t, np.linalg.norm(xs[ids[a]][:, :2] - xs[ids[b]][:, :2], axis=1), label=f"{ids[a]}-{ids[b]}")
@@ -80,61 +77,85 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_ylabel("distance")
     ax.set_title("Inter-agent distances")
     ax.legend(fontsize=7, ncol=3)
-    files.append(save(fig, run_dir / "distances.png"))
+    return save(fig, run_dir / "distances.png")
 
+
+def _delays(run_dir: Path, events: list[dict]) -> Path | None:
+    """Per-link delays over time."""
     links = defaultdict(list)
     for e in events:
         if e["ev"] == "packet":
             links[(e["src"], e["dst"])].append((e["t"], e["delay"], e["fate"] == "delivered"))
-    if links:
-        fig, ax = plt.subplots(figsize=(8, 4))
-        for (src, dst), v in sorted(links.items()):
-            v = np.array(v)
-            ax.plot(v[:, 0], v[:, 1], ".", ms=2, label=f"{src}->{dst}")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("delay (s)")
-        ax.set_title("Per-link delays (above the threshold: lost)")
-        ax.legend(fontsize=6, ncol=4)
-        files.append(save(fig, run_dir / "delays.png"))
+    if not links:
+        return None
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for (src, dst), v in sorted(links.items()):
+        v = np.array(v)
+        ax.plot(v[:, 0], v[:, 1], ".", ms=2, label=f"{src}->{dst}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("delay (s)")
+    ax.set_title("Per-link delays (above the threshold: lost)")
+    ax.legend(fontsize=6, ncol=4)
+    return save(fig, run_dir / "delays.png")
 
+
+def _controls_costs(run_dir: Path, events: list[dict]) -> Path | None:
+    """Total thrust and normalised cost per agent."""
     controls, costs = defaultdict(list), defaultdict(list)
     for e in events:
         if e["ev"] == "control":
             controls[e["id"]].append([e["t"], *e["u"]])
             if e["cost"] is not None:
                 costs[e["id"]].append((e["t"], e["cost"]))
-    if controls:
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-        for i, v in sorted(controls.items()):
-            v = np.array(v)
-            ax1.step(v[:, 0], v[:, 1:].sum(axis=1), where="post", lw=0.8, label=f"agent {i}")
-        for _, v in sorted(costs.items()):
-            v = np.array(v)
-            ax2.semilogy(v[:, 0], v[:, 1] / max(v[:, 1].max(), 1e-12), lw=0.8)
-        ax1.set_ylabel("total thrust")
-        ax1.legend(fontsize=7)
-        ax2.set_ylabel("normalised cost V/max V")
-        ax2.set_xlabel("t (s)")
-        files.append(save(fig, run_dir / "controls_costs.png"))
+    if not controls:
+        return None
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, v in sorted(controls.items()):
+        v = np.array(v)
+        ax1.step(v[:, 0], v[:, 1:].sum(axis=1), where="post", lw=0.8, label=f"agent {i}")
+    for _, v in sorted(costs.items()):
+        v = np.array(v)
+        ax2.semilogy(v[:, 0], v[:, 1] / max(v[:, 1].max(), 1e-12), lw=0.8)
+    ax1.set_ylabel("total thrust")
+    ax1.legend(fontsize=7)
+    ax2.set_ylabel("normalised cost V/max V")
+    ax2.set_xlabel("t (s)")
+    return save(fig, run_dir / "controls_costs.png")
 
+
+def _small_gain(run_dir: Path, summary: dict) -> Path | None:
+    """Every agent's small-gain margin over time."""
     margins_path = run_dir / "small_gain.json"
-    if margins_path.exists():  # V^i - max_j gamma_ij(V^j) [5.62] over time, as Fig. 5.16 for the leader
-        margins = json.loads(margins_path.read_text())
-        leader = summary.get("small_gain", {}).get("leader")
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for i, m in sorted(margins.items(), key=lambda kv: int(kv[0])):
-            if m["t"]:
-                bold = leader is not None and int(i) == leader
-                ax.plot(m["t"], m["margin"], lw=1.4 if bold else 0.7,
-                        label=f"agent {i}" + (" (leader)" if bold else ""))
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_yscale("symlog", linthresh=1e-3)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("small-gain margin")
-        ax.set_title("V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0")
-        ax.legend(fontsize=7)
-        files.append(save(fig, run_dir / "small_gain.png"))
+    if not margins_path.exists():
+        return None
+    # V^i - max_j gamma_ij(V^j) [5.62] over time, as Fig. 5.16 for the leader
+    margins = json.loads(margins_path.read_text())
+    leader = summary.get("small_gain", {}).get("leader")
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for i, m in sorted(margins.items(), key=lambda kv: int(kv[0])):
+        if m["t"]:
+            bold = leader is not None and int(i) == leader
+            ax.plot(m["t"], m["margin"], lw=1.4 if bold else 0.7,
+                    label=f"agent {i}" + (" (leader)" if bold else ""))
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("small-gain margin")
+    ax.set_title("V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0")
+    ax.legend(fontsize=7)
+    return save(fig, run_dir / "small_gain.png")
 
+
+def write_report(run_dir: Path) -> list[Path]:
+    run_dir = Path(run_dir)
+    events = read_events(run_dir / "events.jsonl")
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    t, xs = _states(events)
+    if not len(t):
+        raise ValueError(f"{run_dir}: the event log holds no recorded state")
+    figures = [_trajectory(run_dir, t, xs), _states_figure(run_dir, t, xs), _distances(run_dir, t, xs, summary),
+               _delays(run_dir, events), _controls_costs(run_dir, events), _small_gain(run_dir, summary)]
+    files = [f for f in figures if f is not None]
     rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
                    for k, v in summary.items() if k != "processes")
     imgs = "".join(f'<figure><img src="{p.name}" width="720"><figcaption>{p.stem}</figcaption></figure>'
