@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 
 from agents.models.base import VehicleModel
-from agents.models.registry import cruise_input
 
 # The agent process builds this gain at start: numpy alone, as scipy.linalg would add 0.2 s
 # and 25 MB to every agent (measured by `dnmpc bench agent`).
@@ -41,7 +40,7 @@ def cruise_gain(model: VehicleModel, speed: float, Q: np.ndarray, R: np.ndarray)
     Only for models whose state is the fleet output (z = x, the AUV)."""
     x_c = np.zeros(model.n)
     x_c[3] = speed  # (x, y, theta, xdot, ydot, thetadot) moving along +x
-    A, B = (np.asarray(a) for a in model.jacobians()(x_c, cruise_input(model, speed)))
+    A, B = (np.asarray(a) for a in model.jacobians()(x_c, model.cruise_input(speed)))
     P = dare(A, B, Q, R)
     K = -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     rho = float(np.abs(np.linalg.eigvals(A + B @ K)).max())

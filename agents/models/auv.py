@@ -57,4 +57,7 @@ def auv(T: float = 0.1, **params) -> VehicleModel:
         output=ca.Function("z", [x, u], [x]),
         state_names=("x", "y", "theta", "xdot", "ydot", "thetadot"),
         params=p,
+        constrained=(5,),  # the turn rate; positions, heading and speeds are bounded only nominally
+        trim=lambda v: np.full(2, p["mu1"] * v / 2),  # drag mu1 v balanced by the two thrusters
+        state_is_output=True,
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -16,7 +17,13 @@ class VehicleModel:
     ``output``: (x, u) -> z, the fleet coordinates (x, y, theta, xdot, ydot,
     thetadot) in which plans are exchanged and cooperation is costed, so that
     different vehicle types can fly in one formation. ``position`` indexes the
-    planar position within z.
+    planar position within z (and within x where the state is the output).
+
+    What the fleet needs to know of a vehicle type lives here, so a new type
+    is one new module: ``constrained`` (rows of x whose boxes can become
+    active in a fleet OCP), ``trim`` (speed -> the input that holds it
+    straight ahead, the terminal law's u_ref, D11) and ``state_is_output``
+    (x is z itself: the heading-frame terminal gain applies, D17).
     """
 
     name: str
@@ -32,6 +39,9 @@ class VehicleModel:
     state_names: tuple[str, ...]
     position: tuple[int, ...] = (0, 1)
     params: dict = field(default_factory=dict)
+    constrained: tuple[int, ...] = ()
+    trim: Callable[[float], np.ndarray] | None = None
+    state_is_output: bool = False
 
     @property
     def nz(self) -> int:
@@ -39,6 +49,15 @@ class VehicleModel:
 
     def safe_input(self) -> np.ndarray:
         return safe_input(self.u_lower, self.u_upper)
+
+    def cruise_input(self, speed: float) -> np.ndarray:
+        """The trim input that holds ``speed`` straight ahead, within U (zero without a trim)."""
+        u = np.zeros(self.m) if self.trim is None else np.asarray(self.trim(speed), dtype=float)
+        return np.clip(u, self.u_lower, self.u_upper)
+
+    def planar(self, x) -> np.ndarray:
+        """The planar position of state x (of z where the state is the output)."""
+        return np.asarray(x)[..., list(self.position)]
 
     def step(self, x, u) -> np.ndarray:
         return np.asarray(self.f(x, u)).ravel()

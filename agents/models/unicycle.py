@@ -31,4 +31,5 @@ def unicycle(T: float = 0.1, **params) -> VehicleModel:
         output=ca.Function("z", [x, u], [z]),
         state_names=("x", "y", "theta"),
         params=p,
+        trim=lambda v: np.array([v, 0.0]),
     )

@@ -38,7 +38,7 @@ class Plants:
 
     def check(self) -> None:
         """True distances against R_min and the constrained states against their boxes."""
-        pos = [self.x[i][:2] for i in self.ids]
+        pos = [self.spec[i].plant.planar(self.x[i]) for i in self.ids]
         for a in range(len(pos)):
             for b in range(a + 1, len(pos)):
                 d = float(np.linalg.norm(pos[a] - pos[b]))

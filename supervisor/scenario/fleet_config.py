@@ -9,13 +9,12 @@ import numpy as np
 from agents.agent import AgentConfig
 from agents.design.cruise_law import cruise_gain
 from agents.models import build_model
-from agents.models.registry import cruise_input
 from agents.ocp import CollisionSpec
 from agents.reference import WaypointPath
 from bus.clock import LocalClock
 from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
-from supervisor.scenario.resolve import FLEET_CONSTRAINED_STATES, fleet_model, settings
+from supervisor.scenario.resolve import fleet_model, settings
 from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 # Fine integration step of the true plants; every agent's T must be a multiple of it.
@@ -35,10 +34,10 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
     align = np.zeros((len(neighbours), nz))
     for k, j in enumerate(neighbours):
         align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
-    u_cruise = cruise_input(model, sc.reference.speed)
+    u_cruise = model.cruise_input(sc.reference.speed)
     R = np.diag(d.R)
-    # AUV only: its state is the fleet output z, the gain's coordinates (decisions D17)
-    K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.name == "auv" else None
+    # where the state is the fleet output z, the gain's coordinates (decisions D17)
+    K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.state_is_output else None
     return AgentConfig(
         id=agent_id, run=run, endpoint=endpoint, model=model, Np=own.Np, Nc=own.Nc, Q=Q,
         R=R, S=tuple(S), K=K, neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
@@ -46,7 +45,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
-        constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
+        constrained_states=model.constrained, silence_s=sc.supervisor_timeout,
         clock=LocalClock(a.clock.offset, a.clock.drift),
     )
 
@@ -70,7 +69,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
             raise ScenarioError(f"{sc.name}: defaults.measurement_noise: expected {model.n} numbers for agent {a.id}")
         plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, noise=noise,
                                 x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
-                                u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ()),
+                                u_upper=model.u_upper, constrained=model.constrained,
                                 clock=LocalClock(a.clock.offset, a.clock.drift)))
     receivers: dict[int, list[int]] = {a.id: [] for a in sc.agents}
     for dst, srcs in sc.receives_from().items():

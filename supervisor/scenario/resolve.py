@@ -72,7 +72,7 @@ def fleet_design_inputs(sc: FleetScenario, agent_id: int):
     return FleetAgentInputs(
         id=agent_id, model=models[agent_id], Np=own.Np, Nc=own.Nc,
         neighbours={j: models[j] for j in sc.receives_from()[agent_id]},
-        constrained_states=FLEET_CONSTRAINED_STATES.get(models[agent_id].name, ()),
+        constrained_states=models[agent_id].constrained,
         xi_x=u.xi_x, e_x=u.e_x, e_w=u.e_w, xi_N=u.xi_N, delta_bar=sc.delta_bar,
     )
 
@@ -83,8 +83,3 @@ def fleet_model(sc: FleetScenario, agent_id: int):
 
     s = settings(sc, agent_id)
     return build_model(s.model, s.T, s.params)
-
-
-# States with box constraints that can become active in a fleet OCP: the AUV's
-# turn rate (positions, heading and speeds are bounded only nominally).
-FLEET_CONSTRAINED_STATES = {"auv": (5,), "unicycle": ()}

@@ -8,7 +8,6 @@ from scipy.linalg import solve_discrete_are
 
 from agents.design.cruise_law import cruise_gain, dare
 from agents.models import build_model
-from agents.models.registry import cruise_input
 from agents.ocp import OcpProblem, OcpSolver
 
 Q = np.diag([0.1, 0.1, 1.0, 0.1, 0.1, 1.0])
@@ -35,7 +34,7 @@ def law():
 
 def test_terminal_law_is_invariant_under_rotations_of_the_plane(law):
     mdl, terminal_law = law
-    u_ref = cruise_input(mdl, V)
+    u_ref = mdl.cruise_input(V)
     rng = np.random.default_rng(0)
     for _ in range(20):
         g = np.array([*rng.uniform(-50, 50, 2), 0.0, V, 0.0, 0.0])
@@ -48,7 +47,7 @@ def test_terminal_law_is_invariant_under_rotations_of_the_plane(law):
 
 def test_terminal_law_alone_brings_the_auv_onto_a_goal_cruising_at_any_heading(law):
     mdl, terminal_law = law
-    u_ref = cruise_input(mdl, V)
+    u_ref = mdl.cruise_input(V)
     heading = np.deg2rad(-135)
     d = np.array([np.cos(heading), np.sin(heading)])
     x = np.array([3.0, -2.0, heading + 0.3, *(0.8 * V * d), 0.0])  # 3.6 off, 17 deg off course, slow
@@ -77,3 +76,16 @@ def test_heading_frame_needs_fleet_coordinates():
     mdl = build_model("oscillator", 0.1)
     with pytest.raises(ValueError, match="heading_frame"):
         OcpProblem(model=mdl, Np=2, Nc=1, Q=np.eye(2), R=np.eye(1), heading_frame=True)
+
+
+@pytest.mark.parametrize("name", ["auv", "unicycle"])
+def test_the_trim_input_holds_the_cruise_speed_straight_ahead(name):
+    """VehicleModel.cruise_input: from cruise at heading 0, its speed and heading stay as they are."""
+    mdl = build_model(name, 0.1)
+    v = 2.0
+    x0 = np.array([0.0, 0.0, 0.0, v, 0.0, 0.0])[: mdl.n]
+    us = [mdl.cruise_input(v)] * 50
+    z = mdl.outputs(mdl.rollout(x0, us), us)
+    np.testing.assert_allclose(np.hypot(z[:, 3], z[:, 4]), v, rtol=1e-9)
+    np.testing.assert_allclose(z[:, 2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(mdl.planar(z)[-1], [v * 50 * 0.1, 0.0], rtol=1e-9)
