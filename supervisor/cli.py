@@ -191,13 +191,20 @@ def agent_cmd(
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
 ) -> None:
     """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
+    import logging
+    import os
+
     from agents import process
     from supervisor.scenario.fleet_config import agent_config
 
     _logging()
     code = process.main(agent_config(_fleet(scenario), agent_id, connect, run))
-    if code:
-        raise typer.Exit(code)
+    # Its session is closed and its last event flushed: exit now. The interpreter's teardown of torch
+    # (nn codec) took over 10 s with ten agents on a loaded machine, past the launcher's patience.
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 @app.command("up")

@@ -26,6 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from supervisor.launch.progress import terminal_bar
 from supervisor.scenario.files import load_any, load_fleet, read_document, validate
 
 # Summary fields of a table row (dotted paths into summary.json).
@@ -192,13 +193,8 @@ def row(folder: Path) -> dict:
 class _Progress:
     def __init__(self, total: int, keys: list[str]):
         self.total, self.keys, self.done, self.lock = total, keys, 0, threading.Lock()
-        self.bar = None
-        if sys.stderr.isatty():
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.bar = Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-            self.task = self.bar.add_task("cells", total=total)
-            self.bar.start()
+        made = terminal_bar("sweep", total, lambda rp: [rp.MofNCompleteColumn(), rp.TimeRemainingColumn()])
+        self.bar, self.task = made or (None, None)
 
     def advance(self, r: dict) -> None:
         with self.lock:

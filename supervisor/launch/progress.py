@@ -8,22 +8,29 @@ import sys
 from bus.events import Progress
 
 
+def terminal_bar(title: str, total: float, columns, **fields):
+    """A started rich progress bar and its task on a terminal; None elsewhere (CI, pipes), where the
+    caller prints lines. ``columns(rich.progress)``: the columns after the bar (rich loads only here)."""
+    if not sys.stderr.isatty():
+        return None
+    import rich.progress as rp
+
+    bar = rp.Progress(rp.TextColumn(f"[bold]{title}"), rp.BarColumn(), *columns(rp), transient=False)
+    task = bar.add_task(title, total=total, **fields)
+    bar.start()
+    return bar, task
+
+
 def progress_line(p: Progress) -> str:
     sep = "-" if p.min_separation is None else f"{p.min_separation:.2f}"
-    return (f"t {p.t:.1f}/{p.total:.0f} s  x{p.rtf:.2f} real time  min sep {sep}  "
+    return (f"t {p.t:.1f}/{p.total:g} s  x{p.rtf:.2f} real time  min sep {sep}  "
             f"lost {p.lost}/{p.packets}")
 
 
 class ProgressBar:
     def __init__(self):
-        self.bar = None
-        if sys.stderr.isatty():
-            from rich.progress import BarColumn, Progress, TextColumn
-
-            self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                TextColumn("{task.fields[info]}"), transient=False)
-            self.task = self.bar.add_task("simulated", total=1.0, info="starting")
-            self.bar.start()
+        made = terminal_bar("simulated", 1.0, lambda rp: [rp.TextColumn("{task.fields[info]}")], info="starting")
+        self.bar, self.task = made or (None, None)
 
     def log(self, prefix: str, line: str) -> None:
         if self.bar is None:

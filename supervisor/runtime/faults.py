@@ -15,7 +15,7 @@ from supervisor.runtime.recorder import Recorder
 
 log = logging.getLogger("dnmpc.supervisor")
 
-READY_TIMEOUT_S = 60.0  # for agents to come up: at the start and after a restart
+READY_TIMEOUT_S = 120.0  # for agents to come up (start, restart): twenty nn agents import torch on 2 cores
 FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 

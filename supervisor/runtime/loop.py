@@ -193,6 +193,7 @@ class Supervisor:
 
 def main(cfg: SupervisorConfig) -> int:
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
+    (cfg.out / "summary.json").unlink(missing_ok=True)  # a run directory used before: never its old summary
     with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
         core = Supervisor(cfg, ZenohTransport(session)).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
