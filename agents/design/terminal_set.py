@@ -24,6 +24,7 @@ import numpy as np
 import scipy.linalg as sl
 
 from agents.design.lipschitz import box_vertices
+from agents.design.riccati import dare, lqr_gain
 from agents.models.base import VehicleModel
 
 # Eigenvalue tolerance of the LMI re-check, relative to the matrix's largest
@@ -90,11 +91,6 @@ def spectral_radius_max(vertices, K: np.ndarray) -> float:
     return float(max(np.max(np.abs(np.linalg.eigvals(A + B @ K))) for A, B in vertices))
 
 
-def lqr_gain(A, B, P, R) -> np.ndarray:
-    """u = K x with K = -(R + B' P B)^-1 B' P A."""
-    return -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-
-
 @dataclass(frozen=True)
 class WarmStart:
     Qf: np.ndarray
@@ -112,7 +108,7 @@ def warm_start(vertices, Q_tilde, R, A0, B0) -> WarmStart:
     Ps = []
     for v, (A, B) in enumerate(vertices):
         try:
-            Ps.append(sl.solve_discrete_are(A, B, Q_tilde, R))
+            Ps.append(dare(A, B, Q_tilde, R))
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise ValueError(f"warm start: DARE of vertex {v} has no stabilising solution ({exc})") from None
     n = Q_tilde.shape[0]

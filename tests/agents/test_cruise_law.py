@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from agents.design.cruise_law import cruise_gain, dare
+from agents.design.cruise_law import cruise_gain
+from agents.design.riccati import dare
 from agents.models import build_model
 from agents.ocp import OcpProblem, OcpSolver
 
