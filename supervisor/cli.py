@@ -7,7 +7,6 @@ non-zero exit code; `--json` prints exactly one JSON object on stdout.
 
 from __future__ import annotations
 
-import json
 import sys
 from enum import StrEnum
 
@@ -16,9 +15,10 @@ import zenoh
 from typer._click.exceptions import NoArgsIsHelpError  # typer vendors click; no public alias
 from typer.exceptions import TyperException
 
+from benchmarks.cli import bench_app, emit
+
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
                   help="Robust distributed NMPC of vehicle fleets over Zenoh.")
-bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; results as JSON with --json.")
 app.add_typer(bench_app, name="bench")
 
 
@@ -29,58 +29,6 @@ class ClockMode(StrEnum):
 
 class ExitError(Exception):
     """A user-facing failure: printed as one line, exit code 1."""
-
-
-def emit(result: dict, as_json: bool, text: str) -> None:
-    if as_json:
-        sys.stdout.write(json.dumps(result) + "\n")
-    else:
-        print(text)
-
-
-@bench_app.command("codecs")
-def bench_codecs(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plans: int = typer.Option(100, min=1, help="Plans per horizon."),
-) -> None:
-    """Size, accuracy and speed of every trajectory codec (n = 6, np = 20 and 40)."""
-    from benchmarks import codecs
-
-    result = codecs.run(count=plans)
-    emit(result, as_json, codecs.table(result))
-
-
-@bench_app.command("bus")
-def bench_bus(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    round_trips: int = typer.Option(2000, min=10, help="Timed round trips after the warm-up."),
-) -> None:
-    """Round trip of packets between two OS processes over Zenoh on loopback."""
-    from benchmarks import bus
-
-    result = bus.run(round_trips)
-    emit(result, as_json, bus.table(result))
-
-
-@bench_app.command("solver")
-def bench_solver(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    steps: int = typer.Option(200, min=10, help="Closed-loop steps per horizon."),
-) -> None:
-    """OCP solve time of an AUV agent with two neighbours on crossing courses, against IPOPT."""
-    from benchmarks import solver
-
-    result = solver.run(steps=steps)
-    emit(result, as_json, solver.table(result))
-
-
-@bench_app.command("agent")
-def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
-    """Agent process start-to-first-solve time and peak memory, per codec."""
-    from benchmarks import agent
-
-    result = agent.run()
-    emit(result, as_json, agent.table(result))
 
 
 @app.command("design")

@@ -23,12 +23,8 @@ def _box(ax, lo, hi, **kw):
     ax.plot([lo[0], hi[0], hi[0], lo[0], lo[0]], [lo[1], lo[1], hi[1], hi[1], lo[1]], **kw)
 
 
-def write_figures(d, inp, online_res, out: Path) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
-    files = []
-    term = d.terminal
-    Qf, a = term.optimised.Qf, inp.terminal_level
-
+def _tightening(d, inp, out: Path) -> Path:
+    """The prediction-error bounds and the tightened constraints."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     steps = np.arange(len(d.rho_x))
     ax1.semilogy(steps, d.rho_x, "o-", label=r"$\rho_{x,l}$")
@@ -42,8 +38,13 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     ax2.set_xlabel("prediction step l")
     ax2.set_title(r"Tightened constraints $\tilde X_l$ [3.29]")
     ax2.legend(fontsize=7)
-    files.append(save(fig, out / "tightening.png"))
+    return save(fig, out / "tightening.png")
 
+
+def _terminal_set(d, inp, out: Path) -> Path:
+    """The terminal region against the vertex DAREs' ellipsoids and M."""
+    term = d.terminal
+    Qf, a = term.optimised.Qf, inp.terminal_level
     fig, ax = plt.subplots(figsize=(5.5, 5))
     for k, P in enumerate(term.warm.vertex_P):
         _ellipse(ax, P, 1.0, color="0.7", lw=0.8, label="vertex DARE ellipsoids" if k == 0 else None)
@@ -55,8 +56,13 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     ax.legend(fontsize=7)
     ax.set_xlabel(inp.model.state_names[0])
     ax.set_ylabel(inp.model.state_names[1])
-    files.append(save(fig, out / "terminal_set.png"))
+    return save(fig, out / "terminal_set.png")
 
+
+def _x_mpc(d, inp, out: Path) -> Path:
+    """The controllable sets and X_MPC."""
+    term = d.terminal
+    Qf, a = term.optimised.Qf, inp.terminal_level
     fig, ax = plt.subplots(figsize=(5.5, 5))
     _ellipse(ax, Qf, a, color="tab:blue", lw=2, label=r"$X_f$")
     colours = plt.cm.viridis(np.linspace(0, 1, len(d.sets)))
@@ -67,32 +73,43 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
     _box(ax, inp.model.x_lower, inp.model.x_upper, color="k", ls="--", label="X")
     ax.set_title(r"Controllable sets and $X_{MPC}$ [4.53]" + f"  ($\\bar d$ = {d.c1.d_bar:.3g})")
     ax.legend(fontsize=7)
-    files.append(save(fig, out / "x_mpc.png"))
+    return save(fig, out / "x_mpc.png")
 
+
+def _online(d, inp, out: Path, online_res) -> Path:
+    """Algorithm 1 online: states, phase plane, control, cost."""
+    term = d.terminal
+    Qf, a = term.optimised.Qf, inp.terminal_level
+    x = online_res.trajectory(0)
+    u = online_res.inputs[0]
+    t = online_res.T * np.arange(len(x))
+    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    axs[0, 0].plot(t, x)
+    axs[0, 0].set_title("states")
+    axs[0, 0].legend(inp.model.state_names)
+    axs[0, 1].plot(x[:, 0], x[:, 1], "k-", lw=1)
+    axs[0, 1].plot(*x[0], "ko")
+    _ellipse(axs[0, 1], Qf, a, color="tab:blue", label=r"$X_f$")
+    _box(axs[0, 1], d.x_lo[1], d.x_hi[1], color="k", ls="--", label=r"$\tilde X_1$")
+    _box(axs[0, 1], inp.model.x_lower, inp.model.x_upper, color="tab:red", ls=":", label="X")
+    axs[0, 1].set_title("phase plane")
+    axs[0, 1].legend(fontsize=7)
+    axs[1, 0].step(t[:-1], u, where="post")
+    axs[1, 0].axhline(inp.model.u_upper[0], color="tab:red", ls=":")
+    axs[1, 0].axhline(inp.model.u_lower[0], color="tab:red", ls=":")
+    axs[1, 0].set_title("control")
+    axs[1, 1].semilogy(t[:-1], np.maximum(online_res.costs[0], 1e-16))
+    axs[1, 1].set_title("optimal cost $V_t$")
+    for ax in axs.flat:
+        ax.grid(alpha=0.3)
+    return save(fig, out / "online.png")
+
+
+def write_figures(d, inp, online_res, out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    files = [_tightening(d, inp, out), _terminal_set(d, inp, out), _x_mpc(d, inp, out)]
     if online_res is not None:
-        x = online_res.trajectory(0)
-        u = online_res.inputs[0]
-        t = online_res.T * np.arange(len(x))
-        fig, axs = plt.subplots(2, 2, figsize=(10, 7))
-        axs[0, 0].plot(t, x)
-        axs[0, 0].set_title("states")
-        axs[0, 0].legend(inp.model.state_names)
-        axs[0, 1].plot(x[:, 0], x[:, 1], "k-", lw=1)
-        axs[0, 1].plot(*x[0], "ko")
-        _ellipse(axs[0, 1], Qf, a, color="tab:blue", label=r"$X_f$")
-        _box(axs[0, 1], d.x_lo[1], d.x_hi[1], color="k", ls="--", label=r"$\tilde X_1$")
-        _box(axs[0, 1], inp.model.x_lower, inp.model.x_upper, color="tab:red", ls=":", label="X")
-        axs[0, 1].set_title("phase plane")
-        axs[0, 1].legend(fontsize=7)
-        axs[1, 0].step(t[:-1], u, where="post")
-        axs[1, 0].axhline(inp.model.u_upper[0], color="tab:red", ls=":")
-        axs[1, 0].axhline(inp.model.u_lower[0], color="tab:red", ls=":")
-        axs[1, 0].set_title("control")
-        axs[1, 1].semilogy(t[:-1], np.maximum(online_res.costs[0], 1e-16))
-        axs[1, 1].set_title("optimal cost $V_t$")
-        for ax in axs.flat:
-            ax.grid(alpha=0.3)
-        files.append(save(fig, out / "online.png"))
+        files.append(_online(d, inp, out, online_res))
     return files
 
 

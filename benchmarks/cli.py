@@ -1,0 +1,63 @@
+"""`dnmpc bench ...`: the benchmarks' commands, each printing a table, or with --json one JSON object
+(and nothing else) on stdout. The bench modules are imported by their command: `dnmpc` starts lean."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import typer
+
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; results as JSON with --json.")
+
+
+def emit(result: dict, as_json: bool, text: str) -> None:
+    if as_json:
+        sys.stdout.write(json.dumps(result) + "\n")
+    else:
+        print(text)
+
+
+@bench_app.command("codecs")
+def bench_codecs(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    plans: int = typer.Option(100, min=1, help="Plans per horizon."),
+) -> None:
+    """Size, accuracy and speed of every trajectory codec (n = 6, np = 20 and 40)."""
+    from benchmarks import codecs
+
+    result = codecs.run(count=plans)
+    emit(result, as_json, codecs.table(result))
+
+
+@bench_app.command("bus")
+def bench_bus(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    round_trips: int = typer.Option(2000, min=10, help="Timed round trips after the warm-up."),
+) -> None:
+    """Round trip of packets between two OS processes over Zenoh on loopback."""
+    from benchmarks import bus
+
+    result = bus.run(round_trips)
+    emit(result, as_json, bus.table(result))
+
+
+@bench_app.command("solver")
+def bench_solver(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    steps: int = typer.Option(200, min=10, help="Closed-loop steps per horizon."),
+) -> None:
+    """OCP solve time of an AUV agent with two neighbours on crossing courses, against IPOPT."""
+    from benchmarks import solver
+
+    result = solver.run(steps=steps)
+    emit(result, as_json, solver.table(result))
+
+
+@bench_app.command("agent")
+def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """Agent process start-to-first-solve time and peak memory, per codec."""
+    from benchmarks import agent
+
+    result = agent.run()
+    emit(result, as_json, agent.table(result))
