@@ -143,10 +143,11 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     assert s["clock"] == "wall"
     # Paced: 3 simulated seconds at twice real time cannot take less than 1.5 s of wall time.
     assert s["wall_time_s"] >= 1.5
-    # Every sampling instant of the three agents (30 each) was answered; nothing waits in wall mode,
-    # so the answers to the last instants may still be in flight when the run ends: one per agent.
-    assert 87 <= s["solves"] <= 90
-    assert isinstance(s["deadline_misses"], int) and 0 <= s["deadline_misses"] <= s["solves"]
+    # Every sampling instant of the three agents (30 each) was answered or, when an agent fell behind
+    # and skipped it, counted as missed (D-L3); nothing waits in wall mode, so the answers to the last
+    # instants may still be in flight when the run ends: one per agent.
+    assert s["solves"] <= 90 and s["deadline_misses"] <= 90
+    assert s["solves"] + s["deadline_misses"] >= 87
     assert s["collisions"] == 0
     # Each agent reads its own clock and estimates its offset from beacons that take time to arrive
     # (loopback, plus waiting for the agent's thread while it solves; times rtf on the reference
