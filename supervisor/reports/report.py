@@ -64,6 +64,15 @@ def _states_figure(run_dir: Path, t, xs: dict) -> Path:
     return save(fig, run_dir / "states.png")
 
 
+def _over_time(fig, ax, ylabel: str, title: str, path: Path, **legend) -> Path:
+    """A figure over simulated time, labelled, with its legend, saved."""
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(**legend)
+    return save(fig, path)
+
+
 def _distances(run_dir: Path, t, xs: dict, summary: dict) -> Path:
     """Every pair's distance against R_min."""
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -73,11 +82,7 @@ def _distances(run_dir: Path, t, xs: dict, summary: dict) -> Path:
             ax.plot(t, np.linalg.norm(xs[ids[a]][:, :2] - xs[ids[b]][:, :2], axis=1), label=f"{ids[a]}-{ids[b]}")
     if "r_min" in summary:
         ax.axhline(summary["r_min"], color="r", ls="--", label="$R_{min}$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("distance")
-    ax.set_title("Inter-agent distances")
-    ax.legend(fontsize=7, ncol=3)
-    return save(fig, run_dir / "distances.png")
+    return _over_time(fig, ax, "distance", "Inter-agent distances", run_dir / "distances.png", fontsize=7, ncol=3)
 
 
 def _delays(run_dir: Path, events: list[dict]) -> Path | None:
@@ -92,11 +97,8 @@ def _delays(run_dir: Path, events: list[dict]) -> Path | None:
     for (src, dst), v in sorted(links.items()):
         v = np.array(v)
         ax.plot(v[:, 0], v[:, 1], ".", ms=2, label=f"{src}->{dst}")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("delay (s)")
-    ax.set_title("Per-link delays (above the threshold: lost)")
-    ax.legend(fontsize=6, ncol=4)
-    return save(fig, run_dir / "delays.png")
+    return _over_time(fig, ax, "delay (s)", "Per-link delays (above the threshold: lost)", run_dir / "delays.png",
+                      fontsize=6, ncol=4)
 
 
 def _controls_costs(run_dir: Path, events: list[dict]) -> Path | None:
@@ -139,11 +141,8 @@ def _small_gain(run_dir: Path, summary: dict) -> Path | None:
                     label=f"agent {i}" + (" (leader)" if bold else ""))
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_yscale("symlog", linthresh=1e-3)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("small-gain margin")
-    ax.set_title("V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0")
-    ax.legend(fontsize=7)
-    return save(fig, run_dir / "small_gain.png")
+    return _over_time(fig, ax, "small-gain margin", "V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0",
+                      run_dir / "small_gain.png", fontsize=7)
 
 
 def write_report(run_dir: Path) -> list[Path]:
