@@ -1,9 +1,16 @@
-"""`dnmpc bench bus`: round trip of operating-point packets between two OS processes.
+"""`dnmpc bench bus`: round trip of operating-point packets between two OS processes, and the cost
+of the run's authentication.
 
 The parent opens a listening Zenoh session on loopback and starts an echo
-process (a real `python -m benchmarks.bus` subprocess) that decodes every
-packet it receives (as an agent would) and sends the bytes back. Each round
-trip is timed from before encoding to after decoding the echo.
+process (a real `python -m benchmarks.bus` subprocess) that opens every
+envelope and decodes its packet (as an agent would) and sends it back in an
+envelope of its own. Each round trip is timed from before encoding to after
+decoding the echo. Both processes hold a fresh run key (a 0600 key file).
+
+The authentication overhead is measured in this one process as a ratio:
+encode + decode of the same packet with and without the envelope (tag and
+replay checks), in alternating blocks, so that a shared machine's load
+affects both alike.
 """
 
 from __future__ import annotations
@@ -12,14 +19,18 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from benchmarks.trajectories import auv_plans
 from bus.codecs import codec_from_spec
+from bus.envelope import EnvelopeError, Opener, Sealer
 from bus.keys import RunKeys
 from bus.packet import Packet, Plan, decode_packet, encode_packet
+from bus.run_key import read_key_file, write_key_file
 from bus.session import Inbox, connector, free_endpoint, listener, open_session, publisher
 
 ROUND_TRIPS = 2000
@@ -27,6 +38,8 @@ WARMUP = 200
 READY_TIMEOUT_S = 20.0
 REPLY_TIMEOUT_S = 5.0
 CODEC = "nn:8"
+AUTH_BLOCKS = 40  # alternating blocks of each variant
+AUTH_BLOCK = 500  # encode + decode pairs per block
 
 
 def operating_point_payload() -> tuple[Plan, bytes]:
@@ -38,33 +51,76 @@ def operating_point_payload() -> tuple[Plan, bytes]:
     return plan, payload
 
 
-def echo(endpoint: str, run: str) -> int:
-    """The echo process: decode each ping, send its bytes back as the pong."""
+def echo(endpoint: str, run: str, key_file: str) -> int:
+    """The echo process: open and decode each ping, send its packet back as the pong."""
     keys = RunKeys(run)
+    key = read_key_file(key_file)
+    sealer, opener = Sealer(key), Opener(key)
     with open_session(connector(endpoint)) as session:
         inbox = Inbox(session, keys.plan(1))
         pong = publisher(session, keys.deliver(0))
         token = session.liveliness().declare_token(keys.alive("bench", 1))
         while True:
             item = inbox.get(timeout=READY_TIMEOUT_S)
-            if item is None or item[1] == b"stop":
+            if item is None:
                 break
-            decode_packet(item[1])
-            pong.put(item[1])
+            try:
+                packet = opener.open(item[0], item[1])
+            except EnvelopeError as exc:  # a benchmark has no use for a bad ping: it ends
+                print(f"bench bus echo: ping refused: {exc}", file=sys.stderr)
+                return 1
+            if packet == b"stop":
+                break
+            decode_packet(packet)
+            pong.put(sealer.seal(keys.deliver(0), packet))
         token.undeclare()
     return 0
+
+
+def auth_overhead(plan: Plan, key: bytes) -> dict:
+    """Per-packet encode + decode in microseconds, without and with the envelope, and their ratio."""
+    key_expr = RunKeys("bench").plan(1)
+    sealer, opener = Sealer(key), Opener(key)
+
+    def plain(k: int) -> None:
+        decode_packet(encode_packet(Packet(agent_id=1, seq=k, plan=plan)))
+
+    def sealed(k: int) -> None:
+        decode_packet(opener.open(key_expr, sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=k, plan=plan)))))
+
+    times: dict[str, list[float]] = {"plain": [], "sealed": []}
+    for b in range(AUTH_BLOCKS):
+        for name, f in (("plain", plain), ("sealed", sealed)) if b % 2 else (("sealed", sealed), ("plain", plain)):
+            t0 = time.perf_counter()
+            for k in range(AUTH_BLOCK):
+                f(k)
+            times[name].append((time.perf_counter() - t0) / AUTH_BLOCK * 1e6)
+    plain_us, sealed_us = float(np.median(times["plain"])), float(np.median(times["sealed"]))
+    return {"plain_us": plain_us, "authenticated_us": sealed_us, "ratio": sealed_us / plain_us,
+            "envelope_bytes": len(sealer.seal(key_expr, b"")), "blocks": AUTH_BLOCKS, "per_block": AUTH_BLOCK}
 
 
 def run(round_trips: int = ROUND_TRIPS) -> dict:
     endpoint = free_endpoint()
     keys = RunKeys(f"bench-{os.getpid()}")
     plan, _ = operating_point_payload()
+    with tempfile.TemporaryDirectory() as tmp:
+        key_file = write_key_file(Path(tmp) / "run.key")
+        key = read_key_file(key_file)
+        result = _round_trips(endpoint, keys, plan, key, key_file, round_trips)
+    result["auth"] = auth_overhead(plan, key)
+    return result
+
+
+def _round_trips(endpoint: str, keys: RunKeys, plan: Plan, key: bytes, key_file: Path, round_trips: int) -> dict:
+    sealer, opener = Sealer(key), Opener(key)
     with open_session(listener(endpoint)) as session:
         pongs = Inbox(session, keys.deliver(0))
         ping = publisher(session, keys.plan(1))
         ready = session.liveliness().declare_subscriber(keys.alive("bench", 1), history=True)
         child = subprocess.Popen(
-            [sys.executable, "-m", "benchmarks.bus", "--echo", endpoint, "--run", keys.run],
+            [sys.executable, "-m", "benchmarks.bus", "--echo", endpoint, "--run", keys.run, "--key-file",
+             str(key_file)],
         )
         try:
             deadline = time.monotonic() + READY_TIMEOUT_S
@@ -78,18 +134,18 @@ def run(round_trips: int = ROUND_TRIPS) -> dict:
                 if k == WARMUP:
                     start = time.perf_counter()
                 t0 = time.perf_counter()
-                ping.put(encode_packet(Packet(agent_id=1, seq=k, plan=plan)))
+                ping.put(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=k, plan=plan))))
                 item = pongs.get(timeout=REPLY_TIMEOUT_S)
                 if item is None:
                     raise RuntimeError(f"bench bus: no echo for packet {k} within {REPLY_TIMEOUT_S} s")
-                got = decode_packet(item[1])
+                got = decode_packet(opener.open(item[0], item[1]))
                 t1 = time.perf_counter()
                 if got.seq != k:
                     raise RuntimeError(f"bench bus: echo of packet {got.seq} where {k} was expected")
                 if k >= WARMUP:
                     rtts.append(t1 - t0)
             elapsed = time.perf_counter() - start
-            ping.put(b"stop")
+            ping.put(sealer.seal(keys.plan(1), b"stop"))
             child.wait(timeout=10)
         finally:
             if child.poll() is None:
@@ -100,7 +156,7 @@ def run(round_trips: int = ROUND_TRIPS) -> dict:
         "rtt_us": {"p50": float(np.percentile(rtt_us, 50)), "p99": float(np.percentile(rtt_us, 99)),
                    "max": float(rtt_us.max())},
         "msgs_per_s": 2 * round_trips / elapsed,
-        "packet_bytes": len(encode_packet(Packet(agent_id=1, seq=0, plan=plan))),
+        "packet_bytes": len(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=0, plan=plan)))),
         "round_trips": round_trips,
         "codec": CODEC,
     }
@@ -110,5 +166,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     parser.add_argument("--echo", required=True)
     parser.add_argument("--run", required=True)
+    parser.add_argument("--key-file", required=True)
     args = parser.parse_args()
-    sys.exit(echo(args.echo, args.run))
+    sys.exit(echo(args.echo, args.run, args.key_file))

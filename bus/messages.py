@@ -7,15 +7,20 @@
                  previous measurement, so the agent knows what is due before it solves
                  (lockstep: deliveries are released by simulated time).
     Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error,
-                 offset_estimate]
+                 offset_estimate, rejected]
                  codec_error: the largest position error of the plan just sent, as decoded;
-                 offset_estimate: i's estimate of its clock offset (local - reference)
+                 offset_estimate: i's estimate of its clock offset (local - reference);
+                 rejected: how many messages i has refused so far, by kind (bus/rejections.py),
+                 so that agents' refusals reach the run's summary
     Beacon       supervisor -> every agent, wall clock only, every 0.1 s of reference time:
                  [version, "b", seq, t_ref, epoch, rtf]: t_ref the reference time at sending; reference
                  time is rtf (wall seconds since epoch), which agents' emulated clocks run on
                  (bus/clock.py)
 
-Decoding raises only MessageError, naming the field at fault.
+Decoding raises only MessageError, naming the field at fault. A receiver that knows
+the model passes its dimensions (``nx`` of a measurement, ``nu`` of a control), and
+a vector of another length is refused, as are non-finite numbers and wrong types.
+Every message travels in the run's envelope (bus/envelope.py).
 """
 
 from __future__ import annotations
@@ -25,11 +30,17 @@ from dataclasses import dataclass
 
 import msgpack
 
-VERSION = 2  # 2: the measurement no longer carries the agent's clock; beacons
+VERSION = 3  # 2: the measurement no longer carries the agent's clock; beacons. 3: Control.rejected
 
 
 # The source of a control an agent sends unasked: its safe stop when the supervisor fell silent.
 SUPERVISOR_LOST = "supervisor_lost"
+
+
+MAX_VECTOR = 64  # states or inputs of one vehicle
+MAX_DELIVERIES = 10_000  # announced by one measurement: an agent waits for each
+MAX_SOURCE_CHARS = 32
+MAX_REJECTED_KINDS = 16
 
 
 class MessageError(ValueError):
@@ -62,17 +73,32 @@ class Control:
     cost: float
     codec_error: float = 0.0
     offset_estimate: float = 0.0
+    rejected: tuple[tuple[str, int], ...] = ()  # (kind, count) of the messages the agent refused so far
 
 
-def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
-    if not isinstance(v, list) or not 1 <= len(v) <= 64:
-        raise MessageError(f"{field}: expected 1..64 numbers")
+def _floats(field: str, v, size: int | None) -> tuple[float, ...]:
+    if not isinstance(v, list) or not 1 <= len(v) <= MAX_VECTOR:
+        raise MessageError(f"{field}: expected 1..{MAX_VECTOR} numbers")
+    if size is not None and len(v) != size:
+        raise MessageError(f"{field}: expected {size} numbers (the model's), got {len(v)}")
     out = []
     for x in v:
-        if not isinstance(x, float | int) or isinstance(x, bool) or (not allow_nan and not math.isfinite(x)):
+        if not isinstance(x, float | int) or isinstance(x, bool) or not math.isfinite(x):
             raise MessageError(f"{field}: expected finite numbers, got {x!r}")
         out.append(float(x))
     return tuple(out)
+
+
+def _finite(field: str, v, nan_ok: bool = False) -> float:
+    if not isinstance(v, float) or not (math.isfinite(v) or (nan_ok and math.isnan(v))):
+        raise MessageError(f"{field}: expected a finite number, got {v!r}")
+    return v
+
+
+def _count(field: str, v, hi: int) -> int:
+    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= hi:
+        raise MessageError(f"{field}: expected an integer in [0, {hi}], got {v!r}")
+    return v
 
 
 def encode_measurement(m: Measurement) -> bytes:
@@ -85,55 +111,50 @@ def encode_beacon(b: Beacon) -> bytes:
 
 def encode_control(c: Control) -> bytes:
     return msgpack.packb([VERSION, "c", c.step, [float(v) for v in c.u], c.source, float(c.solve_ms),
-                          float(c.cost), float(c.codec_error), float(c.offset_estimate)])
+                          float(c.cost), float(c.codec_error), float(c.offset_estimate), dict(c.rejected)])
 
 
 def _body(data: bytes, kind: str, size: int, counter: str = "step") -> list:
     try:
-        body = msgpack.unpackb(data, raw=False)
+        body = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:
         raise MessageError(f"message: not msgpack ({type(exc).__name__})") from None
     if not isinstance(body, list) or len(body) != size:
         raise MessageError(f"message: expected an array of {size} fields")
     if body[0] != VERSION:
-        raise MessageError(f"version: {body[0]!r} not supported (supported: {VERSION})")
+        raise MessageError(f"version: {str(body[0])[:16]} not supported (supported: {VERSION})")
     if body[1] != kind:
-        raise MessageError(f"kind: expected {kind!r}, got {body[1]!r}")
-    if not isinstance(body[2], int) or isinstance(body[2], bool) or body[2] < 0:
-        raise MessageError(f"{counter}: expected a non-negative integer, got {body[2]!r}")
+        raise MessageError(f"kind: expected {kind!r}, got {str(body[1])[:16]!r}")
+    _count(counter, body[2], 2**63 - 1)
     return body
 
 
-def decode_measurement(data: bytes) -> Measurement:
+def decode_measurement(data: bytes, nx: int | None = None) -> Measurement:
+    """A measurement; with ``nx``, x must have the model's nx states."""
     _, _, step, t_ref, x, n, stop = _body(data, "m", 7)
-    if not isinstance(t_ref, float) or not math.isfinite(t_ref):
-        raise MessageError(f"t_ref: expected a finite number, got {t_ref!r}")
-    if not isinstance(n, int) or n < 0:
-        raise MessageError(f"n_deliveries: expected a non-negative integer, got {n!r}")
-    return Measurement(step=step, t_ref=t_ref, x=_floats("x", x), n_deliveries=n, stop=bool(stop))
+    if not isinstance(stop, bool):
+        raise MessageError(f"stop: expected true or false, got {type(stop).__name__}")
+    return Measurement(step=step, t_ref=_finite("t_ref", t_ref), x=_floats("x", x, nx),
+                       n_deliveries=_count("n_deliveries", n, MAX_DELIVERIES), stop=stop)
 
 
 def decode_beacon(data: bytes) -> Beacon:
     _, _, seq, t_ref, epoch, rtf = _body(data, "b", 6, counter="seq")
-    for name, v in (("t_ref", t_ref), ("epoch", epoch), ("rtf", rtf)):
-        if not isinstance(v, float) or not math.isfinite(v):
-            raise MessageError(f"{name}: expected a finite number, got {v!r}")
-    if not rtf > 0:
+    b = Beacon(seq=seq, t_ref=_finite("t_ref", t_ref), epoch=_finite("epoch", epoch), rtf=_finite("rtf", rtf))
+    if not b.rtf > 0:
         raise MessageError(f"rtf: expected a positive number, got {rtf!r}")
-    return Beacon(seq=seq, t_ref=t_ref, epoch=epoch, rtf=rtf)
+    return b
 
 
-def decode_control(data: bytes) -> Control:
-    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate = _body(data, "c", 9)
-    if not isinstance(source, str) or len(source) > 32:
-        raise MessageError(f"source: expected a short string, got {source!r}")
-    if not isinstance(solve_ms, float) or not math.isfinite(solve_ms):
-        raise MessageError("solve_ms: expected a finite number")
-    if not isinstance(cost, float):
-        raise MessageError("cost: expected a number")
-    if not isinstance(codec_error, float) or not math.isfinite(codec_error):
-        raise MessageError("codec_error: expected a finite number")
-    if not isinstance(offset_estimate, float) or not math.isfinite(offset_estimate):
-        raise MessageError("offset_estimate: expected a finite number")
-    return Control(step=step, u=_floats("u", u), source=source, solve_ms=solve_ms, cost=cost, codec_error=codec_error,
-                   offset_estimate=offset_estimate)
+def decode_control(data: bytes, nu: int | None = None) -> Control:
+    """A control; with ``nu``, u must have the model's nu inputs."""
+    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate, rejected = _body(data, "c", 10)
+    if not isinstance(source, str) or len(source) > MAX_SOURCE_CHARS:
+        raise MessageError(f"source: expected a string of at most {MAX_SOURCE_CHARS} characters")
+    if not isinstance(rejected, dict) or len(rejected) > MAX_REJECTED_KINDS or not all(
+            isinstance(k, str) and len(k) <= MAX_SOURCE_CHARS for k in rejected):
+        raise MessageError(f"rejected: expected a map of at most {MAX_REJECTED_KINDS} kinds to counts")
+    return Control(step=step, u=_floats("u", u, nu), source=source, solve_ms=_finite("solve_ms", solve_ms),
+                   cost=_finite("cost", cost, nan_ok=True), codec_error=_finite("codec_error", codec_error),
+                   offset_estimate=_finite("offset_estimate", offset_estimate),
+                   rejected=tuple((k, _count(f"rejected.{k}", n, 2**63 - 1)) for k, n in sorted(rejected.items())))

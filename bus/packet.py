@@ -2,11 +2,13 @@
 
 Frame layout (all integers big-endian)::
 
-    b"DN" | version u8 | flags u8 | msgpack body | [HMAC-SHA256 32 B] | CRC32 u32
+    b"DN" | version u8 | flags u8 | msgpack body | [legacy signature 32 B] | CRC32 u32
 
-The CRC covers everything before it and detects transport corruption; the
-optional HMAC (flag ``SIGNED``) covers header and body and authenticates the
-sender with a fleet key, so a process without the key cannot inject plans.
+The CRC covers everything before it and detects transport corruption.
+Authentication is not the packet's: every message of a run, packets
+included, travels in the run's authenticated envelope (bus/envelope.py,
+decisions D3). Frames written by the first encoders carry an HMAC of their
+own (flag ``SIGNED``); they still decode, the signature skipped.
 
 The body is a msgpack array (positions, not names, keep packets small)::
 
@@ -22,14 +24,13 @@ offset the packet carries (the origin's, for a relayed plan). v1 bodies
 decode, with offsets 0.
 
 ``decode_packet`` raises only :class:`PacketError` for bad input, whatever the
-input is; it checks version, integrity, signature, structure, sizes,
-finiteness and that the codec payload has the size its codec expects.
+input is; it checks version, integrity, structure, sizes, finiteness, that
+the codec payload has the size its codec expects and, given the receiver's
+model dimension ``n``, that every plan has that many states.
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import math
 import struct
 import zlib
@@ -114,8 +115,8 @@ def _plan_body(p: Plan) -> list:
     return [float(p.stamp), float(p.T), p.np, p.n, p.codec_id, p.codec_param, bytes(p.payload)]
 
 
-def encode_packet(pkt: Packet, *, key: bytes | None = None) -> bytes:
-    """Serialise ``pkt``; sign it with HMAC-SHA256 when ``key`` is given."""
+def encode_packet(pkt: Packet) -> bytes:
+    """Serialise ``pkt`` (the envelope of bus/envelope.py authenticates it)."""
     relay = None
     if pkt.relay is not None:
         relay = [pkt.relay.origin, pkt.relay.hops, _plan_body(pkt.relay.plan), float(pkt.relay.origin_offset)]
@@ -126,28 +127,25 @@ def encode_packet(pkt: Packet, *, key: bytes | None = None) -> bytes:
             [[float(v) for v in row] for row in pkt.goals.formation],
         ]
     body = msgpack.packb([pkt.agent_id, pkt.seq, _plan_body(pkt.plan), relay, goals, float(pkt.offset)])
-    flags = FLAG_SIGNED if key else 0
-    frame = _HEADER.pack(MAGIC, SCHEMA_VERSION, flags) + body
-    if key:
-        frame += hmac.new(key, frame, hashlib.sha256).digest()
+    frame = _HEADER.pack(MAGIC, SCHEMA_VERSION, 0) + body
     return frame + _CRC.pack(zlib.crc32(frame))
 
 
-def decode_packet(data: bytes, *, key: bytes | None = None) -> Packet:
-    """Parse and validate a frame. With ``key``, only frames signed with it are accepted.
-
-    Without a key the signature of a signed frame is not checked (the receiver
-    has nothing to check it with); integrity is still checked by the CRC.
-    """
+def decode_packet(data: bytes, *, n: int | None = None) -> Packet:
+    """Parse and validate a frame; with ``n``, every plan in it must have n states."""
     try:
-        return _decode(bytes(data), key)
+        pkt = _decode(bytes(data))
     except PacketError:
         raise
     except Exception as exc:  # anything else about bad input is still a bad packet
         raise PacketError(f"malformed packet: {type(exc).__name__}: {exc}") from exc
+    for field, plan in (("plan", pkt.plan), ("relay.plan", pkt.relay.plan if pkt.relay else None)):
+        if n is not None and plan is not None and plan.n != n:
+            raise PacketError(f"{field}.n: {plan.n} states where the model has {n}")
+    return pkt
 
 
-def _decode(data: bytes, key: bytes | None) -> Packet:
+def _decode(data: bytes) -> Packet:
     if len(data) > MAX_FRAME_BYTES:
         raise PacketError(f"frame: {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
     if len(data) < _HEADER.size + _CRC.size:
@@ -163,15 +161,10 @@ def _decode(data: bytes, key: bytes | None) -> Packet:
     frame = data[: -_CRC.size]
     if zlib.crc32(frame) != crc:
         raise PacketError("crc32: integrity check failed")
-    signed = bool(flags & FLAG_SIGNED)
-    if signed:
+    if flags & FLAG_SIGNED:  # a legacy signature: the envelope authenticates now
         if len(frame) < _HEADER.size + MAC_BYTES:
-            raise PacketError("hmac: truncated signature")
-        frame, mac = frame[:-MAC_BYTES], frame[-MAC_BYTES:]
-        if key and not hmac.compare_digest(mac, hmac.new(key, frame, hashlib.sha256).digest()):
-            raise PacketError("hmac: signature does not match the fleet key")
-    elif key:
-        raise PacketError("hmac: unsigned packet where a fleet key is required")
+            raise PacketError("signature: truncated")
+        frame = frame[:-MAC_BYTES]
     body = msgpack.unpackb(frame[_HEADER.size :], raw=False, strict_map_key=True)
     fields = 5 if version == 1 else 6
     if not isinstance(body, list) or len(body) != fields:

@@ -55,13 +55,16 @@ def bench_bus(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     round_trips: int = typer.Option(2000, min=10, help="Timed round trips after the warm-up."),
 ) -> None:
-    """Round trip of packets between two OS processes over Zenoh on loopback."""
+    """Round trip of authenticated packets between two OS processes over Zenoh on loopback, and the
+    authentication's cost against unauthenticated encode + decode in the same run."""
     from benchmarks import bus
 
     result = bus.run(round_trips)
-    rtt = result["rtt_us"]
+    rtt, auth = result["rtt_us"], result["auth"]
     emit(result, as_json, f"rtt p50 {rtt['p50']:.0f} us, p99 {rtt['p99']:.0f} us, "
-                          f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet")
+                          f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet; "
+                          f"encode + decode {auth['plain_us']:.1f} us, authenticated {auth['authenticated_us']:.1f} us "
+                          f"(x{auth['ratio']:.3f})")
 
 
 @bench_app.command("solver")

@@ -1,4 +1,4 @@
-"""Packet schema v1: round trips, shipped vectors, and corruption always raising PacketError."""
+"""Packet schema v2: round trips, shipped vectors, and corruption always raising PacketError."""
 
 from __future__ import annotations
 
@@ -27,7 +27,6 @@ from bus.packet import (
 )
 
 VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
-KEY = (VECTORS / "KEY").read_bytes()
 
 
 def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
@@ -45,11 +44,10 @@ def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
     )
 
 
-@pytest.mark.parametrize("key", [None, KEY])
 @pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", "nn:8"])
-def test_round_trip(spec, key):
+def test_round_trip(spec):
     pkt = make_packet(spec)
-    assert decode_packet(encode_packet(pkt, key=key), key=key) == pkt
+    assert decode_packet(encode_packet(pkt)) == pkt
 
 
 def test_minimal_packet_round_trip():
@@ -57,21 +55,21 @@ def test_minimal_packet_round_trip():
     assert decode_packet(encode_packet(pkt)) == pkt
 
 
-def test_signature_is_enforced():
-    pkt = make_packet()
-    signed = encode_packet(pkt, key=KEY)
-    with pytest.raises(PacketError, match="hmac: signature"):
-        decode_packet(signed, key=b"another fleet")
-    with pytest.raises(PacketError, match="hmac: unsigned"):
-        decode_packet(encode_packet(pkt), key=KEY)
-    # Re-signing tampered content without the key is impossible: forge the
-    # body, recompute the CRC (anyone can), keep the old MAC.
-    body_start = 4
-    frame = bytearray(signed[:-4])
-    frame[body_start + 1] ^= 0x01  # agent_id 2 -> 3
-    forged = bytes(frame) + struct.pack(">I", zlib.crc32(bytes(frame)))
-    with pytest.raises(PacketError, match="hmac"):
-        decode_packet(forged, key=KEY)
+def test_model_dimension_is_checked():
+    """A receiver that knows its model's n refuses plans (own or relayed) of another size."""
+    pkt = make_packet("raw64", n=3)
+    with pytest.raises(PacketError, match="plan.n: 3 states where the model has 6"):
+        decode_packet(encode_packet(pkt), n=6)
+    assert decode_packet(encode_packet(pkt), n=3) == pkt
+
+
+def test_legacy_signature_is_skipped():
+    """A frame of the first encoders, signed by itself: the envelope authenticates now (D3)."""
+    frame = encode_packet(make_packet())[:-4]
+    signed = bytearray(frame + bytes(32))
+    signed[3] = FLAG_SIGNED
+    signed = bytes(signed)
+    assert decode_packet(signed + struct.pack(">I", zlib.crc32(signed))) == make_packet()
 
 
 def test_version_is_checked():
@@ -85,7 +83,7 @@ def test_version_is_checked():
 def test_shipped_vectors_decode(path):
     """Each vector decodes to what its JSON describes, its plan to the listed states."""
     d = json.loads(path.with_suffix(".json").read_text())
-    pkt = decode_packet(path.read_bytes(), key=KEY if d["signed"] else None)  # v1 vectors: offsets 0
+    pkt = decode_packet(path.read_bytes())  # v1 vectors: offsets 0; signed ones: the signature skipped
     assert pkt.agent_id == d["agent_id"] and pkt.seq == d["seq"]
     assert pkt.plan.stamp == d["plan"]["stamp"] and pkt.plan.T == d["plan"]["T"]
     assert (pkt.plan.np, pkt.plan.n) == (d["plan"]["np"], d["plan"]["n"])
@@ -100,13 +98,11 @@ def test_shipped_vectors_decode(path):
         assert pkt.relay.origin_offset == d["relay"].get("origin_offset", 0.0)
     if d.get("goals"):
         assert [list(r) for r in pkt.goals.waypoints] == d["goals"]["waypoints"]
-    if d["signed"]:
-        with pytest.raises(PacketError):
-            decode_packet(path.read_bytes(), key=b"wrong")
+    assert path.read_bytes()[3] == (FLAG_SIGNED if d["signed"] else 0)
 
 
 GOOD = encode_packet(make_packet())
-GOOD_SIGNED = encode_packet(make_packet(), key=KEY)
+GOOD_SIGNED = (VECTORS / "v2_nn_relay_offsets_signed.bin").read_bytes()
 
 
 @settings(max_examples=300, deadline=None)
@@ -125,7 +121,7 @@ def test_random_corruption_raises_packet_error(data):
         i = data.draw(st.integers(0, len(frame) - 1))
         frame[i:i] = data.draw(st.binary(min_size=1, max_size=8))
     with pytest.raises(PacketError):
-        decode_packet(bytes(frame), key=KEY if frame[3:4] == bytes([FLAG_SIGNED]) else None)
+        decode_packet(bytes(frame))
 
 
 def reframe(body_obj, version: int = 2) -> bytes:

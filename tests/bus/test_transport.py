@@ -8,8 +8,10 @@ import time
 
 import pytest
 
+from bus.envelope import Opener, Sealer
 from bus.keys import RunKeys
 from bus.packet import decode_packet, encode_packet
+from bus.run_key import read_key_file, write_key_file
 from bus.session import Inbox, connector, listener, open_session, publisher
 from tests.bus.test_packet import make_packet
 
@@ -55,14 +57,18 @@ def test_inbox_times_out_and_drains(endpoint):
         inbox.close()
 
 
-def test_two_process_exchange(endpoint):
-    """A child OS process decodes each packet and echoes it; order and content survive."""
+def test_two_process_exchange(endpoint, tmp_path):
+    """A child OS process holding the run key opens and decodes each packet and echoes it in its own
+    envelope; order and content survive, and the echo refuses a forged ping."""
     keys = RunKeys("twoproc")
+    key_file = write_key_file(tmp_path / "run.key")
+    sealer, opener = Sealer(read_key_file(key_file)), Opener(read_key_file(key_file))
     with open_session(listener(endpoint)) as session:
         pongs = Inbox(session, keys.deliver(0))
         ping = publisher(session, keys.plan(1))
         ready = session.liveliness().declare_subscriber(keys.alive("bench", 1), history=True)
-        child = subprocess.Popen([sys.executable, "-m", "benchmarks.bus", "--echo", endpoint, "--run", keys.run])
+        child = subprocess.Popen([sys.executable, "-m", "benchmarks.bus", "--echo", endpoint, "--run", keys.run,
+                                  "--key-file", str(key_file)])
         try:
             deadline = time.monotonic() + READY_TIMEOUT_S
             while ready.try_recv() is None:
@@ -73,16 +79,16 @@ def test_two_process_exchange(endpoint):
             for seq in range(20):
                 pkt = make_packet(relay=seq % 2 == 0)
                 pkt = type(pkt)(agent_id=pkt.agent_id, seq=seq, plan=pkt.plan, relay=pkt.relay, goals=pkt.goals)
-                ping.put(encode_packet(pkt))
+                ping.put(sealer.seal(keys.plan(1), encode_packet(pkt)))
                 sent.append(pkt)
             got = []
             for _ in sent:
                 item = pongs.get(timeout=10.0)
                 assert item is not None, "echo did not answer"
-                got.append(decode_packet(item[1]))
+                got.append(decode_packet(opener.open(item[0], item[1])))
             assert got == sent
-            ping.put(b"stop")
-            assert child.wait(timeout=20) == 0
+            ping.put(Sealer(b"not the run key at all").seal(keys.plan(1), encode_packet(sent[0])))
+            assert child.wait(timeout=20) != 0  # the echo is a benchmark: a refused ping ends it
         finally:
             if child.poll() is None:
                 child.kill()

@@ -35,12 +35,13 @@ def packet_from(d: dict) -> Packet:
 
 
 def main() -> None:
-    key = (HERE / "KEY").read_bytes()
     for spec in sorted(HERE.glob("*.json")):
         if spec.with_suffix(".bin").exists():
             continue
         d = json.loads(spec.read_text())
-        frame = encode_packet(packet_from(d), key=key if d.get("signed") else None)
+        if d.get("signed"):
+            raise SystemExit(f"{spec.name}: packets are no longer signed (the envelope authenticates, D3)")
+        frame = encode_packet(packet_from(d))
         spec.with_suffix(".bin").write_bytes(frame)
         print(spec.stem, len(frame), "bytes")
 

@@ -1,0 +1,121 @@
+"""The authenticated envelope around every message of a run (decisions D3).
+
+Frame layout (integers big-endian)::
+
+    b"DE" | version u8 | flags u8 | seq u64 | message | [tag 16 B]
+
+``tag`` (flag ``TAGGED``) is keyed BLAKE2b-128 under the run key over the
+key expression the frame is published on, then header, seq and message. The
+key expression under the tag binds a frame to its sender's key: a control
+taken from ``control/1`` does not verify on ``control/2``, and a receiver
+checks that the ids inside a message are the ones its key expression names.
+
+``seq`` is the sender's counter: it starts at the wall clock in microseconds
+and increases by at least one per frame (``max(last + 1, now)``), so it keeps
+increasing when a process is restarted. A receiver refuses a frame whose seq
+is not above the last it accepted on that key expression (a replay), and one
+whose seq, read as a time, is more than ``REPLAY_WINDOW_S`` from its own wall
+clock (a replay to a receiver that has not heard the sender yet).
+
+A receiver without a key (an ``--insecure`` run, or a monitor) reads both
+tagged and untagged frames and cannot check tags; one with a key requires them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import struct
+import time
+from enum import StrEnum
+
+MAGIC = b"DE"
+VERSION = 1
+FLAG_TAGGED = 0x01
+TAG_BYTES = 16  # BLAKE2b-128: forging needs 2^128 tries; half the bytes of HMAC-SHA256, faster to compute
+KEY_BYTES = 32  # a fresh run key: 256 random bits
+_HEADER = struct.Struct(">2sBBQ")
+# Senders' and receivers' wall clocks may differ by NTP's error across hosts, and a receiver may open a
+# frame seconds after its arrival (a lockstep stall while an agent restarts, 1-4 s; a stall fault): 60 s
+# is far above both, and a replay to a fresh receiver must come from the last minute.
+REPLAY_WINDOW_S = 60.0
+
+
+class Refusal(StrEnum):
+    """Why a frame was refused: the summary counts these by name."""
+
+    malformed = "malformed"  # not an envelope, or its message does not decode
+    forged = "forged"  # no tag where one is required, or a tag that does not verify
+    replayed = "replayed"  # seq not above the last one accepted on that key expression
+    stale = "stale"  # seq outside the window around the receiver's wall clock
+    invalid = "invalid"  # authentic, but its content is not valid for this run (ids, sizes)
+
+
+class EnvelopeError(ValueError):
+    """A refused frame; ``reason`` says which check failed."""
+
+    def __init__(self, reason: Refusal, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def _tag(key: bytes, key_expr: str, frame: bytes) -> bytes:
+    return hashlib.blake2b(key_expr.encode() + b"\0" + frame, key=key, digest_size=TAG_BYTES).digest()
+
+
+def check_key(key: bytes) -> bytes:
+    """A run key as read from a key file or the environment: at least 16 bytes."""
+    if len(key) < 16:
+        raise ValueError(f"run key: {len(key)} bytes; a run key has at least 16 (dnmpc up writes {KEY_BYTES})")
+    return key[:64]  # BLAKE2b takes keys of up to 64 bytes
+
+
+class Sealer:
+    """Wraps a process's outgoing messages; one per process, used by the thread that publishes (no lock:
+    it would cost a tenth of the envelope)."""
+
+    def __init__(self, key: bytes | None):
+        self.key = None if key is None else check_key(key)
+        self._seq = 0
+
+    def seal(self, key_expr: str, message: bytes) -> bytes:
+        self._seq = seq = max(self._seq + 1, time.time_ns() // 1000)
+        if self.key is None:
+            return _HEADER.pack(MAGIC, VERSION, 0, seq) + message
+        frame = _HEADER.pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message
+        return frame + _tag(self.key, key_expr, frame)
+
+
+class Opener:
+    """Checks incoming frames and remembers the last seq accepted per key expression. Frames of one key
+    expression are opened by one thread (its subscriber's worker), so the check and the update of its
+    last seq need no lock."""
+
+    def __init__(self, key: bytes | None, window_s: float = REPLAY_WINDOW_S):
+        self.key = None if key is None else check_key(key)
+        self.window_us = int(window_s * 1e6)
+        self._last: dict[str, int] = {}
+
+    def open(self, key_expr: str, data: bytes) -> bytes:
+        """The message inside ``data`` received on ``key_expr``; EnvelopeError if refused."""
+        if len(data) < _HEADER.size:
+            raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)")
+        magic, version, flags, seq = _HEADER.unpack_from(data)
+        if magic != MAGIC or version != VERSION or flags & ~FLAG_TAGGED:
+            raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
+        end = len(data)
+        if flags & FLAG_TAGGED:
+            end -= TAG_BYTES
+            if end < _HEADER.size:
+                raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
+            if self.key and not hmac.compare_digest(data[end:], _tag(self.key, key_expr, data[:end])):
+                raise EnvelopeError(Refusal.forged, "envelope: tag does not verify under the run key")
+        elif self.key:
+            raise EnvelopeError(Refusal.forged, "envelope: untagged frame where the run key is required")
+        if abs(seq - time.time_ns() // 1000) > self.window_us:
+            raise EnvelopeError(Refusal.stale, f"envelope: stamp {seq / 1e6:.3f} s is outside the "
+                                               f"{self.window_us / 1e6:.0f} s window of this receiver's clock")
+        if seq <= self._last.get(key_expr, -1):
+            raise EnvelopeError(Refusal.replayed, f"envelope: seq {seq} already seen on {key_expr[:80]}")
+        self._last[key_expr] = seq
+        return data[_HEADER.size : end]
