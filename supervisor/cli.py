@@ -31,6 +31,28 @@ class ExitError(Exception):
     """A user-facing failure: printed as one line, exit code 1."""
 
 
+def _finite(param: typer.CallbackParam, value: float | None) -> float | None:
+    """A number option must be finite (typer's min lets inf through, and NaN compares false)."""
+    import math
+
+    if value is not None and not math.isfinite(value):
+        raise ExitError(f"--{param.name}: expected a finite number, got {value}")
+    return value
+
+
+def _writable(option: str, folder) -> None:
+    """``folder`` exists or is created, and a file can be written in it; checked before any process starts."""
+    import tempfile
+    from pathlib import Path
+
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ExitError(f"{option} {folder}: not a writable directory ({exc.strerror})") from None
+
+
 def emit(result: dict, as_json: bool, text: str) -> None:
     if as_json:
         sys.stdout.write(json.dumps(result) + "\n")
@@ -196,9 +218,11 @@ def supervisor_cmd(
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
     out: str = typer.Option("runs/last", "--out", help="Run directory."),
     seed: int = typer.Option(-1, "--seed", help="Seed of delays and noise (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds (default: the scenario's)."),
+    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
+                                   help="Simulated seconds (default: the scenario's)."),
     clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=_finite,
+                              help="wall: simulated seconds per wall second."),
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
     import shutil
@@ -211,7 +235,7 @@ def supervisor_cmd(
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
     cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
-    Path(out).mkdir(parents=True, exist_ok=True)  # the run keeps what it ran: `dnmpc report` recomputes from it
+    _writable("--out", out)  # the run keeps what it ran: `dnmpc report` recomputes from it
     shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
     code = loop.main(cfg)
     if code:
@@ -239,9 +263,11 @@ def agent_cmd(
 def up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
     clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=_finite,
+                              help="wall: simulated seconds per wall second."),
     seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
+    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
+                                   help="Simulated seconds."),
     out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
@@ -252,6 +278,7 @@ def up_cmd(
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
+    _writable("--out", folder)
     code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
               sc.supervisor_timeout)
     summary = folder / "summary.json"
@@ -268,7 +295,8 @@ def sweep_cmd(
                                     "(dotted path, e.g. network.delay.high=0.5,1,2); repeat for a grid."),
     seeds: int = typer.Option(3, "--seeds", min=1, help="Seeds per grid point: 1..N."),
     jobs: int = typer.Option(0, "--jobs", min=0, help="Runs at once (default: the number of cores)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds of every run."),
+    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
+                                   help="Simulated seconds of every run."),
     out: str = typer.Option("", "--out", help="Sweep directory (default runs/sweep-<scenario>)."),
     cell: int = typer.Option(None, "--cell", min=0, help="Run only this grid cell (a Kubernetes Job's index)."),
     emit: str = typer.Option("", "--emit", help="k8s: write a Kubernetes Indexed Job for the grid, run nothing."),

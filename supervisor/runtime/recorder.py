@@ -20,11 +20,15 @@ class Recorder:
 
 
 def read_events(path: Path) -> list[dict]:
-    """Every complete line of an event log (a crash may leave the last one truncated)."""
+    """Every complete line of an event log (a crash may leave the last one truncated); a line that
+    is not an event (an object with its kind under "ev") is one clear error naming the line."""
     out = []
-    for line in path.read_text().splitlines():
+    for n, line in enumerate(path.read_text().splitlines(), 1):
         try:
-            out.append(json.loads(line))
+            event = json.loads(line)
         except json.JSONDecodeError:
             break
+        if not isinstance(event, dict) or not isinstance(event.get("ev"), str):
+            raise ValueError(f"{path}:{n}: not an event (a JSON object with \"ev\")")
+        out.append(event)
     return out

@@ -15,10 +15,8 @@ from agents.reference import WaypointPath
 from bus.clock import LocalClock
 from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
+from supervisor.scenario.gate import PLANT_STEP_S
 from supervisor.scenario.schema import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
-
-# Fine integration step of the true plants; every agent's T must be a multiple of it.
-PLANT_STEP_S = 0.01
 
 
 def _spec(sc: FleetScenario, agent_id: int):
@@ -62,19 +60,12 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
                       through_router: bool = False) -> SupervisorConfig:
     plants = []
     for a in sc.agents:
-        model = fleet_model(sc, a)
-        ratio = model.T / PLANT_STEP_S
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise ScenarioError(f"{sc.name}: agents[{a.id}].T: {model.T} is not a multiple of {PLANT_STEP_S} s")
+        model = fleet_model(sc, a)  # sizes, steps and ids were checked at load (supervisor/scenario/gate.py)
         plant = build_model(a.model or sc.defaults.model, PLANT_STEP_S,
                             {**sc.defaults.params, **a.params, **sc.defaults.plant, **a.plant})  # mismatch
         x0 = np.asarray(a.x0, dtype=float)
-        if x0.shape != (model.n,):
-            raise ScenarioError(f"{sc.name}: agents[{a.id}].x0: expected {model.n} numbers, got {x0.size}")
         noise = np.zeros(model.n) if not sc.defaults.measurement_noise else np.asarray(
             sc.defaults.measurement_noise, dtype=float)
-        if noise.shape != (model.n,):
-            raise ScenarioError(f"{sc.name}: defaults.measurement_noise: expected {model.n} numbers for agent {a.id}")
         plants.append(PlantSpec(id=a.id, T=model.T, plant=plant, x0=x0, noise=noise,
                                 x_lower=model.x_lower, x_upper=model.x_upper, u_lower=model.u_lower,
                                 u_upper=model.u_upper, constrained=FLEET_CONSTRAINED_STATES.get(model.name, ()),
@@ -88,7 +79,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     links = {}
     for src, dsts in receivers.items():
         for dst in dsts:
-            o = overrides.pop((src, dst), None)
+            o = overrides.get((src, dst))
             dl = o.delay if o is not None and o.delay is not None else net.delay
             loss = o.loss if o is not None and o.loss is not None else net.loss
             b = o.burst if o is not None and o.burst is not None else net.burst
@@ -100,9 +91,6 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
             links[(src, dst)] = LinkModel(
                 dist=dl.dist, low=dl.low, high=dl.high, threshold=sc.delta_bar, loss=loss,
                 burst=None if b is None else Burst(b.p_gb, b.p_bg, b.loss_good, b.loss_bad), down=tuple(down))
-    if overrides:
-        src, dst = next(iter(overrides))
-        raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,

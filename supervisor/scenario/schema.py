@@ -19,7 +19,8 @@ from agents.design.lipschitz import Measure
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Finite numbers everywhere: an inf or NaN in a scenario is a typo, never a setting.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class AgentSpec(_Strict):
@@ -352,16 +353,25 @@ def load_fleet(path: str | Path) -> FleetScenario:
 def validate(data: dict, where: str) -> Scenario | FleetScenario:
     """A scenario document (a fleet one has [[agents]]) validated; the first fault is one line
     naming its field, prefixed by ``where``."""
+    from supervisor.scenario.gate import GateError, check_fleet
+
     model = FleetScenario if "agents" in data else Scenario
     try:
-        return model.model_validate(data)
+        sc = model.model_validate(data)
     except ValidationError as exc:
         e = exc.errors()[0]
         field = ".".join(str(p) for p in e["loc"])
         if not field:  # a whole-scenario check (the fault schedule): its message names the field
             raise ScenarioError(f"{where}: {e['msg'].removeprefix('Value error, ')}") from None
-        value = f" (got {e['input']!r})" if "input" in e and not isinstance(e["input"], dict) else ""
+        shown = repr(e.get("input"))
+        value = f" (got {shown})" if "input" in e and not isinstance(e["input"], dict) and len(shown) <= 40 else ""
         raise ScenarioError(f"{where}: {field}: {e['msg']}{value}") from None
+    if isinstance(sc, FleetScenario):
+        try:
+            check_fleet(sc)
+        except GateError as exc:
+            raise ScenarioError(f"{where}: {exc}") from None
+    return sc
 
 
 def fleet_design_inputs(sc: FleetScenario, agent_id: int):

@@ -61,8 +61,8 @@ to = 2
 loss = 0.5
 
 [uncertainty]""")
-    with pytest.raises(ScenarioError, match="network.links: 4 -> 2 is not an edge of the graph"):
-        supervisor_config(load_any(f), "tcp/127.0.0.1:1", "r", tmp_path, 0, None)
+    with pytest.raises(ScenarioError, match=r"network.links.0: 4 -> 2 is not an edge of the graph"):
+        load_any(f)  # at load (supervisor/scenario/gate.py), before any configuration is built
 
 
 def test_plant_mismatch_and_noise_reach_the_plant(tmp_path):
