@@ -23,8 +23,10 @@ from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import WaypointPath, unwrap_heading
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id, codec_from_spec
+from bus.envelope import Refusal
 from bus.messages import Control
 from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
+from bus.rejections import Rejections
 
 log = logging.getLogger("dnmpc.agent")
 
@@ -80,15 +82,17 @@ class Agent:
         self.leader_packet_plan: tuple[Plan, int, float] | None = None  # what we relay: plan, hops, offset
         self.offset = 0.0  # estimate of (local - reference) from the beacons
         self.counts: Counter[str] = Counter()
+        self.rejections = Rejections(log, f"agent {cfg.id}")  # refused messages, by kind and sender
         self.seq = 0
 
     def receive(self, data: bytes, now: float) -> None:
         """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
         try:
-            pkt = decode_packet(data)
+            pkt = decode_packet(data, n=self.cfg.model.nz)
+            if pkt.agent_id not in self.cfg.neighbours:  # the supervisor carries plans along our edges only
+                raise PacketError(f"agent_id: {pkt.agent_id} is not a neighbour {list(self.cfg.neighbours)}")
         except PacketError as exc:
-            self.counts["rejected"] += 1
-            log.warning("agent %d: packet rejected: %s", self.cfg.id, exc)
+            self.rejections.add("deliver", "supervisor", Refusal.invalid, exc)
             return
         sent = pkt.plan.stamp - pkt.offset  # reference time
         if now - sent > self.cfg.delta_bar:  # the packet's delay, estimated from both clocks [5.23]

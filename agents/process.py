@@ -6,7 +6,9 @@ beacon; wall clock: from the supervisor's beacons, bus/clock.py), take the
 deliveries it announces, hand them to the agent, step it, publish the
 compressed plan, then the control. Without a measurement for ``silence_s``
 the agent falls back to a safe stop (thrust off) and says so, until
-measurements return.
+measurements return. Every message travels in the run's envelope
+(bus/envelope.py); a refused one is counted by kind (its controls carry the
+counts to the supervisor's summary) and dropped, never fatal.
 """
 
 from __future__ import annotations
@@ -21,9 +23,19 @@ import numpy as np
 from agents.agent import Agent, AgentConfig
 from bus.clock import OffsetEstimator
 from bus.codecs import codec_from_spec
+from bus.envelope import EnvelopeError, Opener, Refusal, Sealer
 from bus.keys import RunKeys
-from bus.messages import SUPERVISOR_LOST, Control, MessageError, decode_beacon, decode_measurement, encode_control
-from bus.session import Inbox, connector, open_session, publisher
+from bus.messages import (
+    SUPERVISOR_LOST,
+    Control,
+    Measurement,
+    MessageError,
+    decode_beacon,
+    decode_measurement,
+    encode_control,
+)
+from bus.packet import PacketError
+from bus.session import Inbox, Tls, connector, open_session, publisher
 
 log = logging.getLogger("dnmpc.agent")
 
@@ -39,13 +51,27 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def main(cfg: AgentConfig) -> int:
+def main(cfg: AgentConfig, key: bytes | None = None, tls: Tls | None = None) -> int:
+    """The agent over Zenoh; every message in the run's envelope under ``key`` (None: an insecure run)."""
     keys = RunKeys(cfg.run)
     agent = Agent(cfg)
+    refused = agent.rejections
+    sealer, opener = Sealer(key), Opener(key)
     # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
     warm = np.zeros((cfg.Np + 1, cfg.model.nz))
     codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), warm)
-    with open_session(connector(cfg.endpoint)) as session:
+
+    def read(kind: str, key_expr: str, data: bytes, decode):
+        """A message from the supervisor, opened and decoded; None (counted) if refused."""
+        try:
+            return decode(opener.open(key_expr, data))
+        except EnvelopeError as exc:
+            refused.add(kind, "supervisor", exc.reason, exc)
+        except (MessageError, PacketError) as exc:
+            refused.add(kind, "supervisor", Refusal.invalid, exc)
+        return None
+
+    with open_session(connector(cfg.endpoint, tls)) as session:
         measurements = Inbox(session, keys.measure(cfg.id))
         deliveries = Inbox(session, keys.deliver(cfg.id))
         plan_pub = publisher(session, keys.plan(cfg.id))
@@ -53,18 +79,24 @@ def main(cfg: AgentConfig) -> int:
         estimator = OffsetEstimator()
         wall: dict[str, float] = {}  # epoch and rtf of the beacons (wall clock only)
 
+        def send_control(c: Control) -> None:
+            control_pub.put(sealer.seal(keys.control(cfg.id), encode_control(
+                Control(**{**c.__dict__, "rejected": refused.by_kind()}))))
+
         def read_clock() -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
             return cfg.clock.at((time.time() - wall["epoch"]) * wall["rtf"])
 
         def on_beacon(sample) -> None:  # read on arrival: the estimate is late by the beacon's transit only
-            try:
-                b = decode_beacon(sample.payload.to_bytes())
-            except MessageError as exc:
-                agent.counts["bad_beacons"] += 1
-                log.warning("agent %d: beacon rejected: %s", cfg.id, exc)
-                return
-            wall.update(epoch=b.epoch, rtf=b.rtf)
-            estimator.add(read_clock(), b.t_ref)
+            b = read("clock", str(sample.key_expr), sample.payload.to_bytes(), decode_beacon)
+            if b is not None:
+                wall.update(epoch=b.epoch, rtf=b.rtf)
+                estimator.add(read_clock(), b.t_ref)
+
+        def measurement(item) -> Measurement | None:
+            return read("measure", item[0], item[1], lambda d: decode_measurement(d, nx=cfg.model.n))
+
+        def delivered(item) -> bytes | None:  # the packet, authentic from the supervisor; Agent.receive checks it
+            return read("deliver", item[0], item[1], lambda d: d)
 
         beacons = session.declare_subscriber(keys.clock(), on_beacon)
         token = session.liveliness().declare_token(keys.alive("agent", cfg.id))
@@ -78,24 +110,19 @@ def main(cfg: AgentConfig) -> int:
                     log.error("agent %d: no measurement for %.0f s: supervisor lost; safe stop (thrust off) "
                               "until it returns", cfg.id, cfg.silence_s)
                     agent.counts["supervisor_timeouts"] += 1
-                    control_pub.put(encode_control(Control(step=last_step, u=tuple(safe), source=SUPERVISOR_LOST,
-                                                           solve_ms=0.0, cost=float("nan"),
-                                                           offset_estimate=agent.offset)))
+                    send_control(Control(step=last_step, u=tuple(safe), source=SUPERVISOR_LOST, solve_ms=0.0,
+                                         cost=float("nan"), offset_estimate=agent.offset))
                 silent = True
+                continue
+            # Refused ones first: a forgery must neither count as a measurement nor hide a genuine one.
+            valid = [m for m in map(measurement, [item, *measurements.drain()]) if m is not None]
+            if not valid:
                 continue
             if silent:
                 log.info("agent %d: measurements again: resuming", cfg.id)
                 silent = False
-            newer = measurements.drain()
-            if newer:  # wall clock, fallen behind: answer the newest measurement only
-                agent.counts["skipped_measurements"] += len(newer)
-                item = newer[-1]
-            try:
-                m = decode_measurement(item[1])
-            except MessageError as exc:
-                agent.counts["bad_measurements"] += 1
-                log.warning("agent %d: measurement rejected: %s", cfg.id, exc)
-                continue
+            agent.counts["skipped_measurements"] += len(valid) - 1  # wall clock, fallen behind: the newest only
+            m = valid[-1]
             if m.stop:
                 break
             last_step = m.step
@@ -105,21 +132,26 @@ def main(cfg: AgentConfig) -> int:
             else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
                 agent.offset = cfg.clock.at(m.t_ref) - m.t_ref
                 now = m.t_ref
-            for _ in range(m.n_deliveries):  # lockstep: what is due is announced
+            taken = 0
+            while taken < m.n_deliveries:  # lockstep: what is due is announced; forgeries are not counted
                 d = deliveries.get(timeout=cfg.silence_s)
                 if d is None:
                     agent.counts["missing_deliveries"] += 1
                     break
-                agent.receive(d[1], now)
+                if (packet := delivered(d)) is not None:
+                    taken += 1
+                    agent.receive(packet, now)
             for d in deliveries.drain():  # wall clock: nothing is announced, take what has arrived
-                agent.receive(d[1], now)
+                if (packet := delivered(d)) is not None:
+                    agent.receive(packet, now)
             control, packet = agent.step(now, np.asarray(m.x))
             if agent.seq == 1:  # `dnmpc bench agent` reads this line
                 log.info("agent %d first solve %.2f s after process start, peak RSS %.0f MB",
                          cfg.id, process_age_s(), peak_rss_mb())
-            plan_pub.put(packet)
-            control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+            plan_pub.put(sealer.seal(keys.plan(cfg.id), packet))
+            send_control(Control(**{**control.__dict__, "step": m.step}))
         beacons.undeclare()
         token.undeclare()
-    log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())
+    log.info("agent %d done: %s, refused %s, peak RSS %.0f MB", cfg.id, dict(agent.counts),
+             refused.summary(), peak_rss_mb())
     return 0

@@ -8,6 +8,7 @@ each control it sends (bus/messages.py ``Control.rejected``).
 from __future__ import annotations
 
 import logging
+import threading
 from collections import Counter
 
 MAX_SENDER_CHARS = 16  # a sender named by a hostile key expression is cut to this in logs and counts
@@ -18,12 +19,14 @@ class Rejections:
         self._log, self._who = log, who
         self.by: Counter[tuple[str, str]] = Counter()  # (kind, sender) -> refused messages
         self.reasons: Counter[str] = Counter()
+        self._lock = threading.Lock()  # Zenoh callbacks (an agent's beacons) count too
 
     def add(self, kind: str, sender: object, reason: str, why: object) -> None:
         sender = str(sender)[:MAX_SENDER_CHARS]
-        first = not any(k == kind for k, _ in self.by)
-        self.by[kind, sender] += 1
-        self.reasons[reason] += 1
+        with self._lock:
+            first = not any(k == kind for k, _ in self.by)
+            self.by[kind, sender] += 1
+            self.reasons[reason] += 1
         if first:  # once per kind: a flood of forgeries must not flood the log
             self._log.warning("%s: %s from %s refused (%s): %s; further %s refusals are only counted",
                               self._who, kind, sender, reason, str(why)[:200], kind)
@@ -32,11 +35,13 @@ class Rejections:
     def total(self) -> int:
         return sum(self.by.values())
 
-    def by_kind(self) -> dict[str, int]:
+    def by_kind(self) -> tuple[tuple[str, int], ...]:
+        """(kind, refused) sorted by kind: what an agent's controls carry (``Control.rejected``)."""
         out: Counter[str] = Counter()
-        for (kind, _), n in self.by.items():
-            out[kind] += n
-        return dict(out)
+        with self._lock:
+            for (kind, _), n in self.by.items():
+                out[kind] += n
+        return tuple(sorted(out.items()))
 
     def summary(self) -> dict:
         """{"total", "by_reason": {reason: n}, "by_kind": {kind: {sender: n}}}."""

@@ -25,11 +25,27 @@ class Mode(StrEnum):
 
 
 @dataclass(frozen=True)
+class Tls:
+    """Mutual TLS: this participant's certificate (its common name says who it is to a router's access
+    control, deploy/zenoh/router-tls-acl.json5) and the CA that signed everyone's."""
+
+    ca: str
+    certificate: str
+    private_key: str
+
+    @classmethod
+    def from_dir(cls, folder: str, name: str) -> Tls:
+        """``folder``/ca.pem, ``folder``/<name>.pem and ``folder``/<name>-key.pem."""
+        return cls(f"{folder}/ca.pem", f"{folder}/{name}.pem", f"{folder}/{name}-key.pem")
+
+
+@dataclass(frozen=True)
 class SessionConfig:
     mode: Mode = Mode.peer
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    tls: Tls | None = None
     extra: dict = field(default_factory=dict)
 
     def to_zenoh(self) -> zenoh.Config:
@@ -40,6 +56,11 @@ class SessionConfig:
         conf.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
         # The default scouting delay adds 0.5 s to opening a session.
         conf.insert_json5("scouting/delay", "0")
+        if self.tls is not None:
+            side = "listen" if self.listen else "connect"
+            conf.insert_json5("transport/link/tls", json.dumps({
+                "root_ca_certificate": self.tls.ca, f"{side}_certificate": self.tls.certificate,
+                f"{side}_private_key": self.tls.private_key, "enable_mtls": True}))
         for key, value in self.extra.items():
             conf.insert_json5(key, json.dumps(value))
         return conf
@@ -52,9 +73,9 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def listener(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
+def listener(endpoint: str = DEFAULT_ENDPOINT, tls: Tls | None = None) -> SessionConfig:
     """The session others connect to (the supervisor's, or a benchmark's server)."""
-    return SessionConfig(mode=Mode.peer, listen=(endpoint,))
+    return SessionConfig(mode=Mode.peer, listen=(endpoint,), tls=tls)
 
 
 # A client waits for its endpoint rather than failing: agents may start before
@@ -63,9 +84,9 @@ CONNECT_TIMEOUT_MS = 30_000
 CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
 
 
-def connector(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
+def connector(endpoint: str = DEFAULT_ENDPOINT, tls: Tls | None = None) -> SessionConfig:
     """A session that connects to ``endpoint`` (an agent's), retrying until it listens."""
-    return SessionConfig(mode=Mode.client, connect=(endpoint,),
+    return SessionConfig(mode=Mode.client, connect=(endpoint,), tls=tls,
                          extra={"connect/exit_on_failure": False, "connect/timeout_ms": CONNECT_TIMEOUT_MS,
                                 "connect/retry": CONNECT_RETRY})
 

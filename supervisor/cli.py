@@ -53,6 +53,33 @@ def _writable(option: str, folder) -> None:
         raise ExitError(f"{option} {folder}: not a writable directory ({exc.strerror})") from None
 
 
+KEY_FILE_HELP = "The run key: a file of hex digits (`dnmpc up` writes a fresh one per run; deploy: a secret)."
+INSECURE_HELP = "Run without authenticating messages: anyone who reaches the endpoint can steer the fleet."
+TLS_HELP = "Mutual TLS to a router: DIR/ca.pem, DIR/<name>.pem, DIR/<name>-key.pem (deploy/make-certs.sh)."
+
+
+def _run_key(key_file: str, insecure: bool, who: str) -> bytes | None:
+    """The key every message of the run is authenticated under; None only when --insecure says so."""
+    if key_file and insecure:
+        raise ExitError("--key-file and --insecure: give one of them")
+    if insecure:
+        print(f"dnmpc {who}: --insecure: the messages of this run are not authenticated; anyone who reaches "
+              "its endpoint can steer its vehicles", file=sys.stderr)
+        return None
+    if not key_file:
+        raise ExitError("--key-file PATH is required: every message of a run is authenticated under its key "
+                        "(`dnmpc up` makes one; --insecure runs without)")
+    from bus.run_key import read_key_file
+
+    return read_key_file(key_file)
+
+
+def _tls(tls_dir: str, name: str):
+    from bus.session import Tls
+
+    return Tls.from_dir(tls_dir, name) if tls_dir else None
+
+
 def emit(result: dict, as_json: bool, text: str) -> None:
     if as_json:
         sys.stdout.write(json.dumps(result) + "\n")
@@ -223,6 +250,9 @@ def supervisor_cmd(
     clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
     rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=_finite,
                               help="wall: simulated seconds per wall second."),
+    key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP),
+    insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP),
+    tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: supervisor."),
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
     import shutil
@@ -233,11 +263,12 @@ def supervisor_cmd(
 
     _logging()
     sc = _fleet(scenario)
+    key = _run_key(key_file, insecure, "supervisor")
     seed = sc.seed if seed < 0 else seed
     cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
     _writable("--out", out)  # the run keeps what it ran: `dnmpc report` recomputes from it
     shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
-    code = loop.main(cfg)
+    code = loop.main(cfg, key=key, tls=_tls(tls_dir, "supervisor"))
     if code:
         raise typer.Exit(code)
 
@@ -248,13 +279,18 @@ def agent_cmd(
     agent_id: int = typer.Option(..., "--id", help="Agent id in the scenario."),
     connect: str = typer.Option("tcp/127.0.0.1:7447", "--connect", help="The supervisor's Zenoh endpoint."),
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
+    key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP),
+    insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP),
+    tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: agent-<id>."),
 ) -> None:
     """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
     from agents import process
     from supervisor.scenario.fleet_config import agent_config
 
     _logging()
-    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run))
+    sc = _fleet(scenario)
+    key = _run_key(key_file, insecure, f"agent {agent_id}")
+    code = process.main(agent_config(sc, agent_id, connect, run), key=key, tls=_tls(tls_dir, f"agent-{agent_id}"))
     if code:
         raise typer.Exit(code)
 
@@ -269,6 +305,7 @@ def up_cmd(
     duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
                                    help="Simulated seconds."),
     out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+    insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP + " (Default: a fresh key per run.)"),
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
     from pathlib import Path
@@ -280,7 +317,7 @@ def up_cmd(
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
     _writable("--out", folder)
     code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-              sc.supervisor_timeout)
+              sc.supervisor_timeout, insecure)
     summary = folder / "summary.json"
     if summary.exists():
         print(summary.read_text())

@@ -18,6 +18,10 @@ IMAGE = "dnmpc:0.1.0"
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # the eclipse-zenoh version pinned in pyproject.toml
 PORT = 7447
 SCENARIO_PATH = "/etc/dnmpc/scenario.toml"
+COMPOSE_KEY = "/run/secrets/run_key"  # compose mounts the secret run_key here
+K8S_KEY_DIR = "/etc/dnmpc-key"  # the Secret's volume (key run.key); not under the ConfigMap's read-only mount
+TLS_DIR = "/etc/dnmpc/certs"  # certificates of deploy/make-certs.sh (router variant)
+IMAGE_UID = 10001  # the image's user (deploy/Dockerfile); it reads the key by its group
 HEADER = "# Written by `dnmpc compose {src}`: regenerate it rather than editing it.\n"
 
 
@@ -76,13 +80,68 @@ def _rel(path: str) -> str:
     return str(p) if p.is_absolute() else str(Path("..") / p)
 
 
-def supervisor_command(sc: FleetScenario, endpoint_flag: str, endpoint: str, clock: str) -> list[str]:
+def supervisor_command(sc: FleetScenario, endpoint_flag: str, endpoint: str, clock: str, key: str) -> list[str]:
+    tls = ["--tls-dir", TLS_DIR] if endpoint.startswith("tls/") else []
     return ["dnmpc", "supervisor", SCENARIO_PATH, endpoint_flag, endpoint, "--run", sc.name,
-            "--out", f"/runs/{sc.name}", "--clock", clock]
+            "--out", f"/runs/{sc.name}", "--clock", clock, "--key-file", key, *tls]
 
 
-def agent_command(sc: FleetScenario, agent_id: int | str, endpoint: str) -> list[str]:
-    return ["dnmpc", "agent", SCENARIO_PATH, "--id", str(agent_id), "--connect", endpoint, "--run", sc.name]
+def agent_command(sc: FleetScenario, agent_id: int | str, endpoint: str, key: str) -> list[str]:
+    tls = ["--tls-dir", TLS_DIR] if endpoint.startswith("tls/") else []
+    return ["dnmpc", "agent", SCENARIO_PATH, "--id", str(agent_id), "--connect", endpoint, "--run", sc.name,
+            "--key-file", key, *tls]
+
+
+# -- the router: mutual TLS and access control -----------------------------------------------------
+
+CERTS_DIR = "/etc/zenoh/certs"
+ACL_HEADER = """// zenohd with mutual TLS and access control: every participant presents a certificate whose
+// common name says who it is (supervisor, agent-<id>), signed by ca.pem; mount them at {certs}.
+// Agent i may publish only its own plan/i, control/i and liveliness token, and read only its own
+// measure/i, deliver/i and the clock; only the supervisor reads raw plans and controls and
+// publishes measurements, deliveries and beacons. Key expressions: bus/keys.py.
+"""
+
+
+def _rule(rule_id: str, messages: list[str], flow: str, key_exprs: list[str]) -> dict:
+    return {"id": rule_id, "messages": messages, "flows": [flow], "permission": "allow",
+            "key_exprs": [f"dnmpc/*/{k}" for k in key_exprs]}
+
+
+def router_config(sc: FleetScenario, certs: str = CERTS_DIR, listen: str = f"tls/0.0.0.0:{PORT}") -> dict:
+    """zenohd's configuration for the scenario's fleet: TLS with client certificates, deny by default."""
+    sub, put, token = ["declare_subscriber"], ["put"], ["liveliness_token"]
+    from_agents = ["plan/*", "control/*", "alive/**"]
+    rules = [_rule("supervisor-subscribes", [*sub, "declare_liveliness_subscriber", "liveliness_query"], "ingress",
+                   from_agents),
+             _rule("supervisor-receives", put + token, "egress", from_agents),
+             _rule("supervisor-publishes", put + token, "ingress",
+                   ["measure/*", "deliver/*", "clock", "alive/supervisor/*"])]
+    subjects = [{"id": "supervisor", "cert_common_names": ["supervisor"]}]
+    policies = [{"id": "supervisor", "rules": [r["id"] for r in rules], "subjects": ["supervisor"]}]
+    for a in sc.agents:
+        i = a.id
+        mine = [_rule(f"agent-{i}-subscribes", sub, "ingress", [f"measure/{i}", f"deliver/{i}", "clock"]),
+                _rule(f"agent-{i}-receives", put, "egress", [f"measure/{i}", f"deliver/{i}", "clock"]),
+                _rule(f"agent-{i}-publishes", put, "ingress", [f"plan/{i}", f"control/{i}"]),
+                _rule(f"agent-{i}-alive", token, "ingress", [f"alive/agent/{i}"])]
+        rules += mine
+        subjects.append({"id": f"agent-{i}", "cert_common_names": [f"agent-{i}"]})
+        policies.append({"id": f"agent-{i}", "rules": [r["id"] for r in mine], "subjects": [f"agent-{i}"]})
+    return {
+        "mode": "router",
+        "listen": {"endpoints": [listen]},
+        "scouting": {"multicast": {"enabled": False}, "delay": 0},
+        "transport": {"link": {"tls": {"root_ca_certificate": f"{certs}/ca.pem",
+                                       "listen_certificate": f"{certs}/router.pem",
+                                       "listen_private_key": f"{certs}/router-key.pem", "enable_mtls": True}}},
+        "access_control": {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+                           "policies": policies},
+    }
+
+
+def router_file(sc: FleetScenario) -> str:
+    return ACL_HEADER.format(certs=CERTS_DIR) + json.dumps(router_config(sc), indent=1) + "\n"
 
 
 # -- docker compose --------------------------------------------------------------------------------
@@ -92,43 +151,53 @@ def compose_files(path: str, clock: str = "lockstep") -> dict[str, str]:
     sc = load_fleet(path)
     src = path
     mount = f"{_rel(path)}:{SCENARIO_PATH}:ro"
-    base = {"name": f"dnmpc-{sc.name}", "services": {}}
+    base = {"name": f"dnmpc-{sc.name}", "services": {}, "secrets": {"run_key": {"file": "./secrets/run.key"}}}
     base["services"]["supervisor"] = {
         "image": IMAGE, "build": {"context": "..", "dockerfile": "deploy/Dockerfile"},
-        "command": supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock),
-        "volumes": [mount, "../runs:/runs"],
+        "command": supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock, COMPOSE_KEY),
+        "volumes": [mount, "../runs:/runs"], "secrets": ["run_key"],
         "restart": "no",  # a new supervisor is a new run
     }
     for a in sc.agents:
         base["services"][f"agent-{a.id}"] = {
-            "image": IMAGE, "command": agent_command(sc, a.id, f"tcp/supervisor:{PORT}"), "volumes": [mount],
-            "depends_on": ["supervisor"],
+            "image": IMAGE, "command": agent_command(sc, a.id, f"tcp/supervisor:{PORT}", COMPOSE_KEY),
+            "volumes": [mount], "secrets": ["run_key"], "depends_on": ["supervisor"],
             "restart": "on-failure",  # a restarted agent rejoins at its next sampling instant
         }
-    router = {"services": {"zenohd": {"image": ZENOH_IMAGE, "command": ["-c", "/etc/zenoh/router.json5"],
-                                      "volumes": ["./zenoh:/etc/zenoh:ro"], "ports": [f"{PORT}:{PORT}"],
-                                      "restart": "unless-stopped"}}}
+    certs = f"./certs:{TLS_DIR}:ro"
+    router = {"services": {"zenohd": {"image": ZENOH_IMAGE, "command": ["-c", "/etc/zenoh/router-tls-acl.json5"],
+                                      "volumes": ["./zenoh:/etc/zenoh:ro", f"./certs:{CERTS_DIR}:ro"],
+                                      "ports": [f"{PORT}:{PORT}"], "restart": "unless-stopped"}}}
     router["services"]["supervisor"] = {
-        "command": supervisor_command(sc, "--connect", f"tcp/zenohd:{PORT}", clock), "depends_on": ["zenohd"]}
+        "command": supervisor_command(sc, "--connect", f"tls/zenohd:{PORT}", clock, COMPOSE_KEY),
+        "volumes": [certs], "depends_on": ["zenohd"]}
     for a in sc.agents:
-        router["services"][f"agent-{a.id}"] = {"command": agent_command(sc, a.id, f"tcp/zenohd:{PORT}"),
-                                               "depends_on": ["zenohd", "supervisor"]}
+        router["services"][f"agent-{a.id}"] = {
+            "command": agent_command(sc, a.id, f"tls/zenohd:{PORT}", COMPOSE_KEY), "volumes": [certs],
+            "depends_on": ["zenohd", "supervisor"]}
     netem = {"services": {f"agent-{a.id}": {
         "cap_add": ["NET_ADMIN"], "user": "root",  # tc needs root; the entrypoint drops to dnmpc after it
         "entrypoint": ["/dnmpc/deploy/netem-entrypoint.sh"],
         "environment": {"NETEM": "delay 100ms 50ms distribution normal loss 1%"}} for a in sc.agents}}
     head = HEADER.format(src=src)
     usage = {
-        "docker-compose.yml": "# docker compose -f deploy/docker-compose.yml up --build\n",
-        "docker-compose.router.yml": "# Through a zenohd router: docker compose -f deploy/docker-compose.yml "
+        "docker-compose.yml": "# A fresh run key first, readable by the image's user (uid 10001) alone:\n"
+                              "#   mkdir -p deploy/secrets && openssl rand -hex 32 > deploy/secrets/run.key\n"
+                              f"#   chmod 600 deploy/secrets/run.key && sudo chown {IMAGE_UID} deploy/secrets/run.key\n"
+                              "# docker compose -f deploy/docker-compose.yml up --build\n",
+        "docker-compose.router.yml": "# Through a zenohd router with mutual TLS and access control (certificates: "
+                                     "deploy/make-certs.sh deploy/certs router supervisor "
+                                     + " ".join(f"agent-{a.id}" for a in sc.agents) + "):\n"
+                                     "# docker compose -f deploy/docker-compose.yml "
                                      "-f deploy/docker-compose.router.yml up\n",
         "docker-compose.netem.yml": "# Kernel-level delay and loss by tc/netem inside each agent's container "
                                     "(NETEM: netem arguments):\n# docker compose -f deploy/docker-compose.yml "
                                     "-f deploy/docker-compose.netem.yml up\n",
     }
     docs = {"docker-compose.yml": base, "docker-compose.router.yml": router, "docker-compose.netem.yml": netem}
-    return {name: head + usage[name] + to_yaml(doc, flow=FLOW_KEYS) for name, doc in docs.items()
-    }
+    files = {name: head + usage[name] + to_yaml(doc, flow=FLOW_KEYS) for name, doc in docs.items()}
+    files["zenoh/router-tls-acl.json5"] = router_file(sc)
+    return files
 
 
 # -- Kubernetes ------------------------------------------------------------------------------------
@@ -146,6 +215,16 @@ def _container(name: str, cmd: list[str], extra: dict | None = None) -> dict:
     return c
 
 
+def _key_secret(sc: FleetScenario) -> tuple[dict, dict]:
+    """The run key from the Secret dnmpc-<name>-key (key run.key), readable by the pod's group only:
+    the volume and its mount."""
+    volume = {"name": "run-key", "secret": {"secretName": f"dnmpc-{sc.name}-key", "defaultMode": 0o440}}
+    return volume, {"name": "run-key", "mountPath": K8S_KEY_DIR, "readOnly": True}
+
+
+K8S_POD_SECURITY = {"runAsUser": IMAGE_UID, "fsGroup": IMAGE_UID}  # the key's group is the image user's
+
+
 def k8s_files(path: str, clock: str = "lockstep") -> dict[str, str]:
     """ConfigMap, supervisor Deployment and Service, agents StatefulSet (ordinal = agent id)."""
     sc = load_fleet(path)
@@ -153,30 +232,35 @@ def k8s_files(path: str, clock: str = "lockstep") -> dict[str, str]:
     if ids != list(range(ids[0], ids[0] + len(ids))):
         raise ScenarioError(f"{path}: agents: ids {ids} are not consecutive; a StatefulSet's ordinals are")
     name = f"dnmpc-{sc.name}"
-    scenario_volume = [{"name": "scenario", "configMap": {"name": f"{name}-scenario"}}]
+    key_volume, key_mount = _key_secret(sc)
+    key = f"{K8S_KEY_DIR}/run.key"
+    scenario_volume = [{"name": "scenario", "configMap": {"name": f"{name}-scenario"}}, key_volume]
     sup_labels = {"app": name, "role": "supervisor"}
-    sup = _container("supervisor", supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock),
+    sup = _container("supervisor", supervisor_command(sc, "--listen", f"tcp/0.0.0.0:{PORT}", clock, key),
                      {"ports": [{"containerPort": PORT, "name": "zenoh"}]})
-    sup["volumeMounts"].append({"name": "runs", "mountPath": "/runs"})
+    sup["volumeMounts"] += [key_mount, {"name": "runs", "mountPath": "/runs"}]
     deployment = {"apiVersion": "apps/v1", "kind": "Deployment", "metadata": {"name": f"{name}-supervisor"},
                   "spec": {"replicas": 1, "selector": {"matchLabels": sup_labels},
                            "template": {"metadata": {"labels": sup_labels},
-                                        "spec": {"containers": [sup],
+                                        "spec": {"securityContext": K8S_POD_SECURITY, "containers": [sup],
                                                  "volumes": scenario_volume + [{"name": "runs", "emptyDir": {}}]}}}}
     service = {"apiVersion": "v1", "kind": "Service", "metadata": {"name": f"{name}-supervisor"},
                "spec": {"selector": sup_labels, "ports": [{"name": "zenoh", "port": PORT, "targetPort": PORT}]}}
     agent_labels = {"app": name, "role": "agent"}
-    agent = _container("agent", agent_command(sc, "$(AGENT_ID)", f"tcp/{name}-supervisor:{PORT}"), {"env": [
+    agent = _container("agent", agent_command(sc, "$(AGENT_ID)", f"tcp/{name}-supervisor:{PORT}", key), {"env": [
         {"name": "AGENT_ID",  # the pod's ordinal, which starts at the first agent id
          "valueFrom": {"fieldRef": {"fieldPath": "metadata.labels['apps.kubernetes.io/pod-index']"}}}]})
+    agent["volumeMounts"].append(key_mount)
     headless = {"apiVersion": "v1", "kind": "Service", "metadata": {"name": f"{name}-agents"},
                 "spec": {"clusterIP": "None", "selector": agent_labels}}
     stateful = {"apiVersion": "apps/v1", "kind": "StatefulSet", "metadata": {"name": f"{name}-agent"},
                 "spec": {"serviceName": f"{name}-agents", "replicas": len(ids), "ordinals": {"start": ids[0]},
                          "podManagementPolicy": "Parallel", "selector": {"matchLabels": agent_labels},
                          "template": {"metadata": {"labels": agent_labels},
-                                      "spec": {"containers": [agent], "volumes": scenario_volume}}}}
-    head = HEADER.format(src=path)
+                                      "spec": {"securityContext": K8S_POD_SECURITY, "containers": [agent],
+                                               "volumes": scenario_volume}}}}
+    head = HEADER.format(src=path) + (f"# The run key first: kubectl create secret generic {name}-key "
+                                      "--from-literal=run.key=$(openssl rand -hex 32)\n")
     return {
         "k8s/configmap.yaml": head + to_yaml(_configmap(sc, path)),
         "k8s/supervisor.yaml": head + to_yaml(deployment) + "---\n" + to_yaml(service),

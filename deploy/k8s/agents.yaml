@@ -1,4 +1,5 @@
 # Written by `dnmpc compose scenarios/triangle.toml`: regenerate it rather than editing it.
+# The run key first: kubectl create secret generic dnmpc-triangle-key --from-literal=run.key=$(openssl rand -hex 32)
 apiVersion: v1
 kind: Service
 metadata:
@@ -29,6 +30,9 @@ spec:
         app: dnmpc-triangle
         role: agent
     spec:
+      securityContext:
+        runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: agent
           image: "dnmpc:0.1.0"
@@ -43,9 +47,14 @@ spec:
             - "tcp/dnmpc-triangle-supervisor:7447"
             - "--run"
             - triangle
+            - "--key-file"
+            - /etc/dnmpc-key/run.key
           volumeMounts:
             - name: scenario
               mountPath: /etc/dnmpc
+              readOnly: true
+            - name: run-key
+              mountPath: /etc/dnmpc-key
               readOnly: true
           securityContext:
             runAsNonRoot: true
@@ -59,3 +68,7 @@ spec:
         - name: scenario
           configMap:
             name: dnmpc-triangle-scenario
+        - name: run-key
+          secret:
+            secretName: dnmpc-triangle-key
+            defaultMode: 288

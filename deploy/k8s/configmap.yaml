@@ -1,4 +1,5 @@
 # Written by `dnmpc compose scenarios/triangle.toml`: regenerate it rather than editing it.
+# The run key first: kubectl create secret generic dnmpc-triangle-key --from-literal=run.key=$(openssl rand -hex 32)
 apiVersion: v1
 kind: ConfigMap
 metadata:

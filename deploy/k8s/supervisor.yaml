@@ -1,4 +1,5 @@
 # Written by `dnmpc compose scenarios/triangle.toml`: regenerate it rather than editing it.
+# The run key first: kubectl create secret generic dnmpc-triangle-key --from-literal=run.key=$(openssl rand -hex 32)
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -15,6 +16,9 @@ spec:
         app: dnmpc-triangle
         role: supervisor
     spec:
+      securityContext:
+        runAsUser: 10001
+        fsGroup: 10001
       containers:
         - name: supervisor
           image: "dnmpc:0.1.0"
@@ -31,9 +35,14 @@ spec:
             - /runs/triangle
             - "--clock"
             - lockstep
+            - "--key-file"
+            - /etc/dnmpc-key/run.key
           volumeMounts:
             - name: scenario
               mountPath: /etc/dnmpc
+              readOnly: true
+            - name: run-key
+              mountPath: /etc/dnmpc-key
               readOnly: true
             - name: runs
               mountPath: /runs
@@ -47,6 +56,10 @@ spec:
         - name: scenario
           configMap:
             name: dnmpc-triangle-scenario
+        - name: run-key
+          secret:
+            secretName: dnmpc-triangle-key
+            defaultMode: 288
         - name: runs
           emptyDir: {}
 ---

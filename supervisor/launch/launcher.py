@@ -14,10 +14,12 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
 
+from bus.run_key import write_key_file
 from bus.session import free_endpoint
 from supervisor.reports.report import write_report
 
@@ -174,15 +176,29 @@ class _Fleet:
 
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, insecure: bool = False) -> int:
+    """The run; its key is fresh, in a 0600 file of a private directory that lives as long as the run
+    (restarted agents read it too), named to the children by its path, never by its value."""
+    if insecure:
+        sys.stderr.write("dnmpc up: --insecure: the messages of this run are not authenticated\n")
+        return _up(scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
+                   ["--insecure"])
+    with tempfile.TemporaryDirectory(prefix="dnmpc-key-") as private:  # mode 0700
+        key_file = write_key_file(Path(private) / "run.key")
+        return _up(scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
+                   ["--key-file", str(key_file)])
+
+
+def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
+        clock: str, rtf: float, supervisor_timeout: float, auth: list[str]) -> int:
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
-               "--seed", str(seed), "--clock", clock, "--rtf", str(rtf)] + (
+               "--seed", str(seed), "--clock", clock, "--rtf", str(rtf), *auth] + (
                    ["--duration", str(duration)] if duration is not None else [])
     roles = {("supervisor", 0): sup_cmd} | {
-        ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run]
+        ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run, *auth]
         for i in agent_ids}
     bar = _Bar()
     fleet = _Fleet(roles, bar)

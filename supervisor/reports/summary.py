@@ -138,6 +138,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "solves": core["solves"],
         "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
         "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
+        "authenticated": core["authenticated"], "rejected": core["rejected"],  # messages refused (bus/rejections.py)
         **d,
         "processes": processes,
     }

@@ -13,6 +13,12 @@ agent has answered with its plan and control. Each plan is carried along
 every graph edge from its sender with a delay sampled per directed link;
 delays above Delta_bar lose the packet [5.23]. Plants integrate the TRUE
 dynamics with zero-order-hold controls between instants.
+
+Every message travels in the run's envelope (bus/envelope.py): what arrives
+is opened and checked (its key names an agent of the run, the tag verifies,
+it is no replay, its content is valid for the sender's model) before
+anything uses it; a refused message is counted by kind and sender and
+dropped, never fatal, and in lockstep it answers nothing.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import os
 import signal
 import time
 
+from bus.envelope import EnvelopeError, Opener, Refusal, Sealer
 from bus.keys import RunKeys
 from bus.messages import (
     SUPERVISOR_LOST,
@@ -33,7 +40,9 @@ from bus.messages import (
     encode_beacon,
     encode_measurement,
 )
-from bus.session import Inbox, connector, listener, open_session, publisher
+from bus.packet import PacketError
+from bus.rejections import Rejections
+from bus.session import Inbox, Tls, connector, listener, open_session, publisher
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.counters import Counters, spread
@@ -60,10 +69,13 @@ FAULT_TIMEOUT_S = 20.0
 class Supervisor:
     """One run: the clock and the transport around the plants, the emulator and the faults."""
 
-    def __init__(self, cfg: SupervisorConfig, session):
+    def __init__(self, cfg: SupervisorConfig, session, key: bytes | None = None):
         self.cfg = cfg
         self.keys = keys = RunKeys(cfg.run)
         self.ids = [p.id for p in cfg.plants]
+        self.sealer, self.opener = Sealer(key), Opener(key)
+        self.rejections = Rejections(log, "supervisor")
+        self.agent_rejections: dict[int, dict[str, int]] = {}  # each agent's refusals, from its latest control
         self.wall = cfg.clock == "wall"
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
@@ -76,7 +88,8 @@ class Supervisor:
         self.measure = {i: publisher(session, keys.measure(i)) for i in self.ids}
         self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
         self.beacon = publisher(session, keys.clock())
-        self.live = Liveliness(session, keys)
+        self.live = Liveliness(session, keys, set(self.ids), self.rejections)
+        self.spec_index = {i: k for k, i in enumerate(self.ids)}
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
@@ -130,19 +143,44 @@ class Supervisor:
 
     # -- messages ----------------------------------------------------------------------------------
 
-    def _handle(self, item, t: float, n: int) -> tuple[str, int]:
-        """A plan (carried along the graph) or a control (applied now); returns what it was."""
-        key, data = item
-        sender = self.keys.parse_id(key)
-        if "/plan/" in key:
-            self.net.carry(sender, data, t)
-            return "plan", sender
+    def _open(self, key: str, data: bytes) -> tuple[str, int, bytes] | None:
+        """(kind, sender, message) of a frame from an agent; None, counted, when it is refused."""
+        kind = "plan" if "/plan/" in key else "control"
         try:
-            c = decode_control(data)
+            sender = self.keys.parse_id(key)
+        except ValueError as exc:
+            self.rejections.add(kind, key.rsplit("/", 1)[-1], Refusal.invalid, exc)
+            return None
+        if sender not in self.spec_index:
+            self.rejections.add(kind, sender, Refusal.invalid, f"agent {sender} is not in the scenario")
+            return None
+        try:
+            return kind, sender, self.opener.open(key, data)
+        except EnvelopeError as exc:
+            self.rejections.add(kind, sender, exc.reason, exc)
+            return None
+
+    def _handle(self, item, t: float, n: int) -> tuple[str, int]:
+        """A plan (carried along the graph) or a control (applied now); returns what it was ("bad":
+        refused, and no answer)."""
+        opened = self._open(*item)
+        if opened is None:
+            return "bad", -1
+        kind, sender, data = opened
+        if kind == "plan":
+            try:
+                self.net.carry(sender, data, t)
+            except PacketError as exc:
+                self.rejections.add("plan", sender, Refusal.invalid, exc)
+                return "bad", sender
+            return "plan", sender
+        ps = self.cfg.plants[self.spec_index[sender]]
+        try:
+            c = decode_control(data, nu=len(ps.u_lower))
         except MessageError as exc:
-            self.net.stats["rejected"] += 1
-            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
+            self.rejections.add("control", sender, Refusal.invalid, exc)
             return "bad", sender
+        self.agent_rejections[sender] = dict(c.rejected)
         if sender in self.faults.down:  # the last word of a killed process: its vehicle stays without thrust
             return "late", sender
         self.plants.apply(sender, c.u)
@@ -151,7 +189,7 @@ class Supervisor:
                            late=False)
             return "unasked", sender
         self.faults.answered(sender, t)
-        ps, h = self.cfg.plants[self.ids.index(sender)], self.cfg.h
+        h = self.cfg.h
         late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
         self.counters.answer(c, late, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
         self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
@@ -162,7 +200,7 @@ class Supervisor:
         """Measurements to the agents due; in lockstep, wait until each has sent its plan and control."""
         for i in due:
             # wall: nothing is announced; the agent takes whatever has arrived
-            self.measure[i].put(encode_measurement(Measurement(
+            self._send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
@@ -199,13 +237,13 @@ class Supervisor:
             for item in self.inbox.drain():
                 self._handle(item, t, n)
             if n % round(BEACON_EVERY_S / cfg.h) == 0:  # lockstep needs none: each measurement is a beacon
-                self.beacon.put(encode_beacon(Beacon(seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t,
-                                                     epoch=self.epoch, rtf=cfg.rtf)))
+                self._send(self.beacon, self.keys.clock(), encode_beacon(Beacon(
+                    seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t, epoch=self.epoch, rtf=cfg.rtf)))
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
         self._faults_and_liveliness(t)
-        for dst, data in self.net.release(t, self.faults.down):
-            self.deliver[dst].put(data)
+        for dst, data in self.net.release(t, self.faults.down):  # sealed now: the stamp is the delivery's
+            self._send(self.deliver[dst], self.keys.deliver(dst), data)
             self.announced[dst] += 1
         due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
         for i in due:
@@ -231,12 +269,23 @@ class Supervisor:
         t_end = n_steps * cfg.h
         self._progress(t_end)  # the end, for the progress bar
         for i in self.ids:
-            self.measure[i].put(encode_measurement(Measurement(
+            self._send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
         self.rec.event("stop", t=t_end)
         self.rec.close()
         return self._core(t_end, time.perf_counter() - wall0)
+
+    def _send(self, pub, key: str, message: bytes) -> None:
+        pub.put(self.sealer.seal(key, message))
+
+    def rejected(self) -> dict:
+        """The summary's ``rejected``: what the supervisor refused (by reason; by kind and sender) and what
+        each agent refused (by kind, as its latest control said)."""
+        agents = {str(i): r for i, r in sorted(self.agent_rejections.items()) if r}
+        mine = self.rejections.summary()
+        return {"total": mine["total"] + sum(sum(r.values()) for r in agents.values()), "supervisor": mine,
+                "agents": agents}
 
     def _core(self, sim_s: float, wall_s: float) -> dict:
         d, p = self.net.delays, self.plants
@@ -244,13 +293,16 @@ class Supervisor:
             "sim_time_s": sim_s, "wall_time_s": wall_s, "min_separation": p.min_sep, "r_min": self.cfg.r_min,
             "collisions": int(p.collisions), "constraint_violations": int(p.violations),
             "packets": self.net.stats, "delay_s": spread(d), **self.counters.core(), "faults": self.faults.log,
+            "rejected": self.rejected(), "authenticated": self.opener.key is not None,
         }
 
 
-def main(cfg: SupervisorConfig) -> int:
-    """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
-    with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
-        core = Supervisor(cfg, session).run()
+def main(cfg: SupervisorConfig, key: bytes | None = None, tls: Tls | None = None) -> int:
+    """Run the supervisor of ``cfg`` and write the run's summary; the exit code. Messages are sealed and
+    opened under ``key`` (None: an --insecure run)."""
+    session_cfg = connector(cfg.endpoint, tls) if cfg.through_router else listener(cfg.endpoint, tls)
+    with open_session(session_cfg) as session:
+        core = Supervisor(cfg, session, key).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",

@@ -4,6 +4,7 @@ and `dnmpc compose` reproduces what is shipped. No Docker engine or cluster runs
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import re
 import subprocess
 import sys
@@ -15,7 +16,16 @@ import yaml
 import zenoh
 
 from supervisor.cli import app
-from supervisor.deploy_files import PORT, SCENARIO_PATH, compose_files, k8s_files, write_sweep_job
+from supervisor.deploy_files import (
+    COMPOSE_KEY,
+    K8S_KEY_DIR,
+    PORT,
+    SCENARIO_PATH,
+    TLS_DIR,
+    compose_files,
+    k8s_files,
+    write_sweep_job,
+)
 from supervisor.experiments.sweep import cells, parse_param
 from supervisor.scenario.schema import load_any
 
@@ -61,6 +71,11 @@ def test_compose_services_run_real_command_lines_for_the_scenario(monkeypatch):
     name, sup = parse_cli(services["supervisor"]["command"])
     assert name == "supervisor" and sup["scenario"] == SCENARIO_PATH
     assert _host_port(sup["listen"]) == ("0.0.0.0", PORT)
+    # the run key comes from the compose secret, and never --insecure
+    assert base["secrets"] == {"run_key": {"file": "./secrets/run.key"}}
+    for svc in services.values():
+        assert svc["secrets"] == ["run_key"] and parse_cli(svc["command"])[1]["key_file"] == COMPOSE_KEY
+        assert not parse_cli(svc["command"])[1]["insecure"]
     ids = set()
     for svc_name, svc in services.items():
         # the scenario file is mounted where the command reads it, from the checkout
@@ -74,13 +89,17 @@ def test_compose_services_run_real_command_lines_for_the_scenario(monkeypatch):
         assert svc["depends_on"] == ["supervisor"] and svc["restart"] == "on-failure"
         ids.add(ag["agent_id"])
     assert ids == {a.id for a in sc.agents}
-    # through the router: everyone connects to zenohd, whose image is the Zenoh we run
-    assert router["services"]["zenohd"]["image"] == f"eclipse/zenoh:{importlib.metadata.version('eclipse-zenoh')}"
+    # through the router: everyone connects to zenohd, whose image is the Zenoh we run, over mutual TLS
+    zenohd = router["services"]["zenohd"]
+    assert zenohd["image"] == f"eclipse/zenoh:{importlib.metadata.version('eclipse-zenoh')}"
+    assert zenohd["command"] == ["-c", "/etc/zenoh/router-tls-acl.json5"]
     for svc_name, svc in router["services"].items():
         if svc_name == "zenohd":
             continue
         name, params = parse_cli(svc["command"])
-        assert _host_port(params["connect"]) == ("zenohd", PORT), svc_name
+        assert params["connect"].startswith("tls/") and _host_port(params["connect"]) == ("zenohd", PORT), svc_name
+        assert params["tls_dir"] == TLS_DIR and f"./certs:{TLS_DIR}:ro" in svc["volumes"]
+        assert params["key_file"] == COMPOSE_KEY
     assert set(netem["services"]) == set(services) - {"supervisor"}
     assert all(s["cap_add"] == ["NET_ADMIN"] for s in netem["services"].values())
     assert (DEPLOY / "netem-entrypoint.sh").stat().st_mode & 0o111
@@ -110,6 +129,16 @@ def test_k8s_manifests_agree_with_the_scenario_and_the_cli(monkeypatch):
     sup_c = dep["spec"]["template"]["spec"]["containers"][0]
     name, sup = parse_cli(sup_c["command"] + sup_c["args"])
     assert name == "supervisor" and _host_port(sup["listen"])[1] == PORT
+    # the run key from the Secret, mounted where --key-file reads it, readable by the pod's group
+    for workload in (dep, sts):
+        pod = workload["spec"]["template"]["spec"]
+        (vol,) = [v for v in pod["volumes"] if v["name"] == "run-key"]
+        assert vol["secret"]["secretName"] == f"dnmpc-{sc.name}-key" and vol["secret"]["defaultMode"] == 0o440
+        c = pod["containers"][0]
+        assert any(m["name"] == "run-key" and m["mountPath"] == K8S_KEY_DIR for m in c["volumeMounts"])
+        argv = [a.replace("$(AGENT_ID)", "1") for a in c["command"] + c["args"]]
+        assert parse_cli(argv)[1]["key_file"] == f"{K8S_KEY_DIR}/run.key"
+        assert pod["securityContext"]["fsGroup"] == pod["securityContext"]["runAsUser"]
     svc = services[f"dnmpc-{sc.name}-supervisor"]
     assert svc["spec"]["selector"] == dep["spec"]["selector"]["matchLabels"]
     assert svc["spec"]["ports"][0]["port"] == PORT
@@ -132,10 +161,11 @@ def test_k8s_manifests_agree_with_the_scenario_and_the_cli(monkeypatch):
 
 
 def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_reads_raw_plans():
+    """Parsed here; tests/supervisor/test_router_acl.py runs the router config."""
     configs = {f.stem: zenoh.Config.from_file(str(f)) for f in (DEPLOY / "zenoh").glob("*.json5")}
-    assert set(configs) == {"router", "client", "router-tls-acl"}
-    assert configs["router"].get_json("mode") == '"router"' and configs["client"].get_json("mode") == '"client"'
-    import json
+    assert set(configs) == {"client", "router-tls-acl"}  # no router without TLS is shipped
+    assert configs["client"].get_json("mode") == '"client"'
+    assert json.loads(configs["client"].get_json("connect/endpoints"))[0].startswith("tls/")
 
     acl = json.loads(configs["router-tls-acl"].get_json("access_control"))
     assert acl["enabled"] and acl["default_permission"] == "deny"
@@ -145,6 +175,7 @@ def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_reads_raw_plans():
                                any("/plan/" in k for k in rules[r]["key_exprs"]) for r in policy["rules"])
         assert subscribes_plans == (policy["subjects"] == ["supervisor"]), policy["id"]
     endpoints = json.loads(configs["router-tls-acl"].get_json("listen/endpoints"))
+    assert json.loads(configs["router-tls-acl"].get_json("transport/link/tls/enable_mtls")) is True
     assert all(e.startswith("tls/") for e in endpoints)
 
 

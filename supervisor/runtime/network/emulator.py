@@ -4,7 +4,6 @@ fate sampled per directed link [5.23], held until its release time, then deliver
 from __future__ import annotations
 
 import heapq
-import logging
 from collections.abc import Iterator
 
 import numpy as np
@@ -12,8 +11,6 @@ import numpy as np
 from bus.packet import PacketError, decode_packet
 from supervisor.runtime.network.link_model import Fate, LinkModel
 from supervisor.runtime.recorder import Recorder
-
-log = logging.getLogger("dnmpc.supervisor")
 
 
 class Emulator:
@@ -31,14 +28,19 @@ class Emulator:
         self.delays: list[float] = []
 
     def carry(self, sender: int, data: bytes, t: float) -> None:
-        """A plan along every edge from its sender: a delay and fate per directed link [5.23]."""
+        """A plan along every edge from its sender: a delay and fate per directed link [5.23]. A packet
+        that is not a valid plan of ``sender`` (decoded, its ids the run's) is counted rejected and
+        raises PacketError: it is never carried."""
         self.stats["sent"] += 1
-        try:  # validated here too: a malformed packet is counted, never carried
+        try:
             pkt = decode_packet(data)
-        except PacketError as exc:
+            if pkt.agent_id != sender:  # the envelope bound the key expression to its sender, not the body
+                raise PacketError(f"agent_id: {pkt.agent_id} published on the key of agent {sender}")
+            if pkt.relay is not None and pkt.relay.origin not in self.receivers:
+                raise PacketError(f"relay.origin: {pkt.relay.origin} is no agent of this run")
+        except PacketError:
             self.stats["rejected"] += 1
-            log.warning("supervisor: packet of agent %d rejected: %s", sender, exc)
-            return
+            raise
         plans = 1 + (pkt.relay is not None)
         for dst in self.receivers.get(sender, []):
             link = (sender, dst)

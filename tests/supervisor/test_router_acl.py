@@ -1,0 +1,56 @@
+"""The shipped router configuration, run: a router-mode Zenoh session with its mutual TLS and access
+control, and real client sessions holding certificates of the fleet's participants (made by
+deploy/make-certs.sh). Agent i publishes only its own plan/i and control/i; nobody else reads raw plans."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from bus.session import Inbox, Tls, connector, free_endpoint, open_session
+from supervisor.deploy_files import router_config
+from supervisor.scenario.schema import load_fleet
+
+pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
+SETTLE_S = 1.0  # subscriptions and ACL decisions propagate through the router asynchronously
+RUN = "dnmpc/acl"
+
+
+def test_router_lets_each_agent_publish_only_its_own_keys(tmp_path):
+    sc = load_fleet("scenarios/triangle.toml")
+    # the shipped script makes them; "outsider" is signed by the same CA but no participant of the fleet
+    subprocess.run([str(DEPLOY / "make-certs.sh"), str(tmp_path), "router", "supervisor", "agent-1", "agent-2",
+                    "agent-3", "outsider"], check=True, capture_output=True, timeout=60)
+    endpoint = free_endpoint().replace("tcp/127.0.0.1", "tls/localhost")
+    conf = zenoh.Config.from_json5(json.dumps(router_config(sc, certs=str(tmp_path), listen=endpoint)))
+    assert json.loads(conf.get_json("access_control"))["default_permission"] == "deny"
+
+    def client(name):
+        return open_session(connector(endpoint, Tls.from_dir(str(tmp_path), name)))
+
+    with zenoh.open(conf), client("supervisor") as sup, client("agent-1") as a1, client("agent-2") as a2, \
+            client("agent-3") as a3, client("outsider") as outsider:
+        at_supervisor = Inbox(sup, f"{RUN}/plan/*", f"{RUN}/control/*")
+        own_3 = Inbox(a3, f"{RUN}/measure/3")
+        spy_3 = Inbox(a3, f"{RUN}/plan/1", f"{RUN}/control/2", f"{RUN}/deliver/1", f"{RUN}/plan/*")
+        time.sleep(SETTLE_S)
+        for key in ["plan/1", "control/1", "measure/3", "deliver/3", "plan/2", "control/2"]:
+            a2.put(f"{RUN}/{key}", b"agent 2")
+        for key in ["plan/1", "control/1", "measure/3"]:
+            outsider.put(f"{RUN}/{key}", b"outsider")
+        a1.put(f"{RUN}/plan/1", b"agent 1")
+        sup.put(f"{RUN}/measure/3", b"supervisor")
+        sup.put(f"{RUN}/deliver/1", b"supervisor")
+        time.sleep(SETTLE_S)
+        got = sorted(at_supervisor.drain())
+        assert got == [(f"{RUN}/control/2", b"agent 2"), (f"{RUN}/plan/1", b"agent 1"), (f"{RUN}/plan/2", b"agent 2")]
+        # agent 3 reads its own measurement, and neither raw plans, controls nor agent 1's deliveries
+        assert own_3.drain() == [(f"{RUN}/measure/3", b"supervisor")]
+        assert spy_3.drain() == []
