@@ -193,6 +193,8 @@ def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration
         clock: str, rtf: float, supervisor_timeout: float, auth: list[str]) -> int:
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
+    sys.stderr.write(f"dnmpc up: run {run} on {endpoint}\n")
+    sys.stderr.flush()
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
                "--seed", str(seed), "--clock", clock, "--rtf", str(rtf), *auth] + (
