@@ -121,8 +121,11 @@ def check_fleet(sc) -> None:
 
 
 def _check_delay(field: str, delay) -> None:
-    if delay is not None and delay.high < delay.low:
+    """uniform: [low, high]; pareto: scale low, shape high > 0 (normal: mean, std; constant: low)."""
+    if delay is not None and delay.dist == "uniform" and delay.high < delay.low:
         raise GateError(f"{field}.high", f"{delay.high} is below low = {delay.low}")
+    if delay is not None and delay.dist == "pareto" and not delay.high > 0:
+        raise GateError(f"{field}.high", f"the pareto shape must be positive, got {delay.high}")
 
 
 def _check_network(net, ids: set[int], edges: set[tuple[int, int]]) -> None:

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bus.envelope import REPLAY_WINDOW_S, TAG_BYTES, EnvelopeError, Opener, Refusal, Sealer
+from tests.helpers import corrupt
 
 KEY = os.urandom(32)
 KEY_EXPR = "dnmpc/run/control/1"
@@ -85,20 +86,8 @@ GOOD = Sealer(KEY).seal(KEY_EXPR, b"a control of some forty bytes, more or less"
 @given(data=st.data())
 def test_any_corruption_is_refused(data):
     """Every bit flip, truncation, extension or splice is refused with a reason, never another error."""
-    frame = bytearray(GOOD)
-    op = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice", "random"]))
-    if op == "flip":
-        i = data.draw(st.integers(0, len(frame) - 1))
-        frame[i] ^= data.draw(st.integers(1, 255))
-    elif op == "truncate":
-        frame = frame[: data.draw(st.integers(0, len(frame) - 1))]
-    elif op == "extend":
-        frame += data.draw(st.binary(min_size=1, max_size=16))
-    elif op == "splice":
-        i = data.draw(st.integers(0, len(frame) - 1))
-        frame[i:i] = data.draw(st.binary(min_size=1, max_size=8))
-    else:
-        frame = bytearray(data.draw(st.binary(max_size=64)))
+    random = data.draw(st.booleans())
+    frame = data.draw(st.binary(max_size=64)) if random else corrupt(data, GOOD)
     with pytest.raises(EnvelopeError):
         Opener(KEY).open(KEY_EXPR, bytes(frame))
 

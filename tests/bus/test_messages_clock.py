@@ -23,6 +23,7 @@ from bus.messages import (
     encode_control,
     encode_measurement,
 )
+from tests.helpers import corrupt
 
 
 def test_round_trips():
@@ -123,19 +124,9 @@ def test_corrupted_frames_raise_message_error_or_decode_valid(kind, data):
     """Flipped, truncated, extended or spliced frames: MessageError, or a message that is valid
     (finite, of the model's sizes) and round-trips."""
     good, decode = DECODERS[kind]
-    frame = bytearray(good)
-    op = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice"]))
-    i = data.draw(st.integers(0, len(frame) - 1))
-    if op == "flip":
-        frame[i] ^= data.draw(st.integers(1, 255))
-    elif op == "truncate":
-        frame = frame[:i]
-    elif op == "extend":
-        frame += data.draw(st.binary(min_size=1, max_size=16))
-    else:
-        frame[i:i] = data.draw(st.binary(min_size=1, max_size=8))
+    frame = corrupt(data, good)
     try:
-        msg = decode(bytes(frame))
+        msg = decode(frame)
     except MessageError:
         return
     encode = {"measurement": encode_measurement, "control": encode_control, "beacon": encode_beacon}[kind]

@@ -25,6 +25,7 @@ from bus.packet import (
     decode_packet,
     encode_packet,
 )
+from tests.helpers import corrupt
 
 VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
 
@@ -108,20 +109,9 @@ GOOD_SIGNED = (VECTORS / "v2_nn_relay_offsets_signed.bin").read_bytes()
 @settings(max_examples=300, deadline=None)
 @given(data=st.data())
 def test_random_corruption_raises_packet_error(data):
-    frame = bytearray(data.draw(st.sampled_from([GOOD, GOOD_SIGNED])))
-    op = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice"]))
-    if op == "flip":
-        i = data.draw(st.integers(0, len(frame) - 1))
-        frame[i] ^= data.draw(st.integers(1, 255))
-    elif op == "truncate":
-        frame = frame[: data.draw(st.integers(0, len(frame) - 1))]
-    elif op == "extend":
-        frame += data.draw(st.binary(min_size=1, max_size=16))
-    else:
-        i = data.draw(st.integers(0, len(frame) - 1))
-        frame[i:i] = data.draw(st.binary(min_size=1, max_size=8))
+    frame = corrupt(data, data.draw(st.sampled_from([GOOD, GOOD_SIGNED])))
     with pytest.raises(PacketError):
-        decode_packet(bytes(frame))
+        decode_packet(frame)
 
 
 def reframe(body_obj, version: int = 2) -> bytes:

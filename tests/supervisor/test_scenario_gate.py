@@ -31,6 +31,8 @@ CASES = [
     ("Np huge", "Np = 20", "Np = 100000", "defaults.Np"),
     ("one agent's Np huge", "id = 3\n", "id = 3\nNp = 5000\n", "agents.2.Np"),
     ("delay high below low", "low = 0.1, high = 0.6", "low = 0.6, high = 0.1", "network.delay.high"),
+    ("pareto shape zero", 'dist = "uniform", low = 0.1, high = 0.6', 'dist = "pareto", low = 0.1, high = 0.0',
+     "network.delay.high"),
     ("delay distribution unknown", 'dist = "uniform"', 'dist = "cauchy"', "network.delay.dist"),
     ("partition names an unknown agent", NET,
      "partitions = [{ start = 1.0, end = 2.0, groups = [[1, 2], [7]] }]\n" + NET, "network.partitions.0.groups.1"),
@@ -138,3 +140,12 @@ def test_report_of_a_log_line_without_ev_is_one_line(tmp_path, capsys):
     assert cli.main(["report", str(tmp_path)]) != 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "events.jsonl:2: not an event" in err[0], err
+
+
+def test_a_constant_delay_needs_no_high():
+    """Only uniform delays read high as a bound (constant: low alone), so high = 0 is no fault there."""
+    from supervisor.scenario.schema import read_document, validate
+
+    doc = read_document(TRIANGLE)
+    doc["network"]["delay"] = {"dist": "constant", "low": 0.5}
+    assert validate(doc, "x").network.delay.low == 0.5
