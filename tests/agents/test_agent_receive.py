@@ -1,0 +1,35 @@
+"""An agent's boundary for delivered packets: plans of the wrong state dimension or from an agent that
+is not its neighbour are refused and counted by kind, and change nothing it knows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.agent import Agent
+from bus.codecs import codec_from_spec
+from bus.packet import Packet, Plan, encode_packet
+from supervisor.scenario.fleet_config import agent_config
+from supervisor.scenario.schema import load_fleet
+
+
+def plan_packet(agent_id: int, n: int = 6, np_: int = 21, t0: float = 0.0) -> bytes:
+    times = t0 + 0.1 * np.arange(np_)
+    codec = codec_from_spec("raw64")
+    payload = codec.encode(times, np.ones((np_, n)))
+    return encode_packet(Packet(agent_id=agent_id, seq=0, plan=Plan(
+        stamp=t0, T=0.1, np=np_, n=n, codec_id=codec.codec_id, codec_param=codec.param, payload=payload)))
+
+
+def test_bad_deliveries_are_refused_and_counted():
+    sc = load_fleet("scenarios/v5.toml")
+    cfg = agent_config(sc, 5, "tcp/127.0.0.1:1", "r")  # the V's tail: neighbours are a subset of the fleet
+    agent = Agent(cfg)
+    stranger = next(a.id for a in sc.agents if a.id not in cfg.neighbours and a.id != cfg.id)
+    neighbour = cfg.neighbours[0]
+    agent.receive(plan_packet(neighbour, n=3), now=0.0)  # the issue's crash: a valid plan with n = 3
+    agent.receive(plan_packet(stranger), now=0.0)
+    agent.receive(b"\x00" * 40, now=0.0)
+    assert agent.rejections.by_kind() == (("deliver", 3),)
+    assert agent.plans == {} and agent.leader_plan is None
+    agent.receive(plan_packet(neighbour), now=0.0)
+    assert set(agent.plans) == {neighbour} and agent.rejections.total == 3
