@@ -310,12 +310,12 @@ def up_cmd(
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
     from pathlib import Path
 
-    from supervisor.launch.launcher import up
-
-    sc = _fleet(scenario)
+    sc = _fleet(scenario)  # the gate first: a bad scenario is one line, before matplotlib's import (1 s)
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
     _writable("--out", folder)
+    from supervisor.launch.launcher import up
+
     code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
               sc.supervisor_timeout, insecure)
     summary = folder / "summary.json"

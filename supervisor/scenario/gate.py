@@ -78,7 +78,7 @@ def check_fleet(sc) -> None:
     try:
         codec = codec_from_spec(sc.codec)
     except CodecError as exc:
-        raise GateError("codec", str(exc)) from None
+        raise GateError("codec", str(exc).removeprefix("codec: ")) from None
     for k, a in enumerate(sc.agents):
         Np, Nc, T = a.Np or d.Np, a.Nc or d.Nc, a.T or d.T
         where = f"agents.{k}" if a.Np or a.Nc else "defaults"
