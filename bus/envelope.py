@@ -59,8 +59,14 @@ class EnvelopeError(ValueError):
         self.reason = reason
 
 
-def _tag(key: bytes, key_expr: str, frame: bytes) -> bytes:
-    return hashlib.blake2b(key_expr.encode() + b"\0" + frame, key=key, digest_size=TAG_BYTES).digest()
+# Bound once: the envelope costs a few microseconds, and global and attribute lookups are a third of them.
+_pack, _unpack, _blake2b, _now_ns, _same = _HEADER.pack, _HEADER.unpack_from, hashlib.blake2b, time.time_ns, \
+    hmac.compare_digest
+
+
+def _tag(key: bytes, prefix: bytes, frame: bytes) -> bytes:
+    """The tag of ``frame`` published on the key expression whose bytes and a NUL are ``prefix``."""
+    return _blake2b(prefix + frame, key=key, digest_size=TAG_BYTES).digest()
 
 
 def check_key(key: bytes) -> bytes:
@@ -77,13 +83,20 @@ class Sealer:
     def __init__(self, key: bytes | None):
         self.key = None if key is None else check_key(key)
         self._seq = 0
+        self._prefix: dict[str, bytes] = {}  # the few key expressions this process publishes on
 
     def seal(self, key_expr: str, message: bytes) -> bytes:
-        self._seq = seq = max(self._seq + 1, time.time_ns() // 1000)
+        seq = _now_ns() // 1000
+        if seq <= self._seq:
+            seq = self._seq + 1
+        self._seq = seq
         if self.key is None:
-            return _HEADER.pack(MAGIC, VERSION, 0, seq) + message
-        frame = _HEADER.pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message
-        return frame + _tag(self.key, key_expr, frame)
+            return _pack(MAGIC, VERSION, 0, seq) + message
+        prefix = self._prefix.get(key_expr)
+        if prefix is None:
+            prefix = self._prefix[key_expr] = key_expr.encode() + b"\0"
+        frame = _pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message
+        return frame + _tag(self.key, prefix, frame)
 
 
 class Opener:
@@ -100,7 +113,7 @@ class Opener:
         """The message inside ``data`` received on ``key_expr``; EnvelopeError if refused."""
         if len(data) < _HEADER.size:
             raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)")
-        magic, version, flags, seq = _HEADER.unpack_from(data)
+        magic, version, flags, seq = _unpack(data)
         if magic != MAGIC or version != VERSION or flags & ~FLAG_TAGGED:
             raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
         end = len(data)
@@ -108,11 +121,11 @@ class Opener:
             end -= TAG_BYTES
             if end < _HEADER.size:
                 raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
-            if self.key and not hmac.compare_digest(data[end:], _tag(self.key, key_expr, data[:end])):
+            if self.key and not _same(data[end:], _tag(self.key, key_expr.encode() + b"\0", data[:end])):
                 raise EnvelopeError(Refusal.forged, "envelope: tag does not verify under the run key")
         elif self.key:
             raise EnvelopeError(Refusal.forged, "envelope: untagged frame where the run key is required")
-        if abs(seq - time.time_ns() // 1000) > self.window_us:
+        if abs(seq - _now_ns() // 1000) > self.window_us:
             raise EnvelopeError(Refusal.stale, f"envelope: stamp {seq / 1e6:.3f} s is outside the "
                                                f"{self.window_us / 1e6:.0f} s window of this receiver's clock")
         if seq <= self._last.get(key_expr, -1):
