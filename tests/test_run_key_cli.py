@@ -50,3 +50,10 @@ def test_up_hands_a_fresh_key_file_to_its_children(monkeypatch, tmp_path):
     (p1, mode1, dir1, key1), (p2, _, _, key2) = seen
     assert mode1 == 0o600 and dir1 == 0o700 and key1 != key2  # private, and fresh per run
     assert not p1.exists() and not p2.exists()  # gone with the run
+
+
+def test_up_insecure_passes_it_on_and_says_so(monkeypatch, tmp_path, capsys):
+    told = []
+    monkeypatch.setattr(launcher, "_up", lambda *args: told.append(args[-1]) or 0)
+    assert launcher.up(TRIANGLE, [1, 2, 3], "triangle", 1, 1.0, tmp_path, insecure=True) == 0
+    assert told == [["--insecure"]] and "not authenticated" in capsys.readouterr().err
