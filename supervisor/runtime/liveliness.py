@@ -10,25 +10,18 @@ from bus.envelope import Refusal
 from bus.keys import RunKeys
 from bus.rejections import Rejections
 
-QUERY_TIMEOUT_S = 1.0  # a liveliness query on loopback or a LAN answers in milliseconds
-
 
 class Liveliness:
     """Liveliness tokens carry no payload to authenticate: a token is believed only for an agent id of
-    the run (others are refused and counted), and a token's end only when no token of that agent is
-    left, so a stranger's token on a real agent's key cannot fake its death (it could hide one while
-    it lives: the router's access control keeps strangers off those keys, deploy/zenoh)."""
+    the run (others are refused and counted). Zenoh reports a key's end only when its last token is
+    gone (measured: a second token on agent 2's key, undeclared, sends nothing), so a stranger's token
+    cannot fake an agent's death; it could hide one while it lives (the router's access control keeps
+    strangers off those keys, deploy/zenoh)."""
 
     def __init__(self, session: zenoh.Session, keys: RunKeys, ids: set[int], rejections: Rejections):
         self._keys, self._ids, self._rejections = keys, ids, rejections
-        self._session = session
         self._sub = session.liveliness().declare_subscriber(keys.alive_all(), history=True)
         self.present: set[int] = set()
-
-    def _still_alive(self, i: int) -> bool:
-        """Whether any token of agent i is left (another process may have declared one too)."""
-        replies = self._session.liveliness().get(self._keys.alive("agent", i), timeout=QUERY_TIMEOUT_S)
-        return any(r.ok is not None for r in replies)
 
     def watch(self) -> set[int]:
         """Take the changes that have arrived; the agents up now."""
@@ -43,10 +36,7 @@ class Liveliness:
             except ValueError as exc:
                 self._rejections.add("alive", key.rsplit("/", 1)[-1], Refusal.invalid, exc)
                 continue
-            if str(sample.kind) == "SampleKind.PUT":
-                self.present.add(i)
-            elif not self._still_alive(i):
-                self.present.discard(i)
+            (self.present.add if str(sample.kind) == "SampleKind.PUT" else self.present.discard)(i)
         return self.present
 
     def wait(self, want: set[int], up: bool, timeout: float, what: str) -> None:
