@@ -161,8 +161,9 @@ class Supervisor:
             return None
 
     def _handle(self, item, t: float, n: int) -> tuple[str, int]:
-        """A plan (carried along the graph) or a control (applied now); returns what it was ("bad":
-        refused, and no answer)."""
+        """A plan (carried along the graph) or a control (applied now); returns what it was. A refused
+        frame ("bad") answers nothing; an authentic one with invalid content is counted and dropped but
+        is its agent's answer (it will not send another: lockstep must not wait for one)."""
         opened = self._open(*item)
         if opened is None:
             return "bad", -1
@@ -172,14 +173,13 @@ class Supervisor:
                 self.net.carry(sender, data, t)
             except PacketError as exc:
                 self.rejections.add("plan", sender, Refusal.invalid, exc)
-                return "bad", sender
             return "plan", sender
         ps = self.cfg.plants[self.spec_index[sender]]
         try:
             c = decode_control(data, nu=len(ps.u_lower))
         except MessageError as exc:
             self.rejections.add("control", sender, Refusal.invalid, exc)
-            return "bad", sender
+            return "control", sender
         self.agent_rejections[sender] = dict(c.rejected)
         if sender in self.faults.down:  # the last word of a killed process: its vehicle stays without thrust
             return "late", sender
