@@ -8,6 +8,9 @@ compressed plan, then the control. Without a measurement for ``silence_s``
 the agent falls back to a safe stop (thrust off) and says so (bus/events.py);
 if the supervisor's liveliness token is gone too, it exits with
 EXIT_SUPERVISOR_LOST, else it waits and resumes when measurements return.
+Every message travels in the run's envelope (bus/envelope.py); a refused one
+is counted by kind (its controls carry the counts to the supervisor's
+summary) and dropped, never fatal.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from agents.agent import Agent, AgentConfig
 from bus import events
 from bus.clock import OffsetEstimator
 from bus.codecs import codec_from_spec
+from bus.envelope import EnvelopeError, Opener, Refusal, Sealer
 from bus.keys import RunKeys
 from bus.messages import (
     SUPERVISOR_LOST,
@@ -33,7 +37,8 @@ from bus.messages import (
     decode_measurement,
     encode_control,
 )
-from bus.session import connector, open_session
+from bus.packet import PacketError
+from bus.session import Tls, connector, open_session
 from bus.transport import Inbox, Transport, ZenohTransport
 
 log = logging.getLogger("dnmpc.agent")
@@ -53,11 +58,12 @@ def peak_rss_mb() -> float:
 
 
 class _Process:
-    """The agent's Zenoh side: its subscriptions, publishers, clock estimate and supervisor watch."""
+    """The agent's bus side: its subscriptions, publishers, envelope, clock estimate and supervisor watch."""
 
-    def __init__(self, cfg: AgentConfig, transport: Transport):
+    def __init__(self, cfg: AgentConfig, transport: Transport, key: bytes | None = None):
         self.cfg, self.agent = cfg, Agent(cfg)
-        keys = RunKeys(cfg.run)
+        self.keys = keys = RunKeys(cfg.run)
+        self.sealer, self.opener = Sealer(key), Opener(key)
         self.measurements = Inbox(transport, keys.measure(cfg.id))
         self.deliveries = Inbox(transport, keys.deliver(cfg.id))
         self.plan_pub = transport.publisher(keys.plan(cfg.id))
@@ -70,18 +76,32 @@ class _Process:
         self.token = transport.token(keys.alive("agent", cfg.id))
         self.last = (0, 0.0)  # step and reference time of the last measurement
 
+    def _read(self, kind: str, key_expr: str, data: bytes, decode):
+        """A message from the supervisor, opened and decoded; None (counted) if refused."""
+        try:
+            return decode(self.opener.open(key_expr, data))
+        except EnvelopeError as exc:
+            self.agent.rejections.add(kind, "supervisor", exc.reason, exc)
+        except (MessageError, PacketError) as exc:
+            self.agent.rejections.add(kind, "supervisor", Refusal.invalid, exc)
+        return None
+
+    def _delivered(self, item: tuple[str, bytes]) -> bytes | None:
+        """The packet, authentic from the supervisor; Agent.receive checks its content."""
+        return self._read("deliver", item[0], item[1], lambda d: d)
+
+    def _send_control(self, c: Control) -> None:
+        self.control_pub.put(self.sealer.seal(self.keys.control(self.cfg.id), encode_control(
+            Control(**{**c.__dict__, "rejected": self.agent.rejections.by_kind()}))))
+
     def _read_clock(self) -> float:  # our clock now, emulated on the wall clock (bus/clock.py)
         return self.cfg.clock.at((time.time() - self.wall["epoch"]) * self.wall["rtf"])
 
     def _on_beacon(self, key: str, data: bytes) -> None:  # on arrival: late by the beacon's transit only
-        try:
-            b = decode_beacon(data)
-        except MessageError as exc:
-            self.agent.counts["bad_beacons"] += 1
-            log.warning("agent %d: beacon rejected: %s", self.cfg.id, exc)
-            return
-        self.wall.update(epoch=b.epoch, rtf=b.rtf)
-        self.estimator.add(self._read_clock(), b.t_ref)
+        b = self._read("clock", key, data, decode_beacon)
+        if b is not None:
+            self.wall.update(epoch=b.epoch, rtf=b.rtf)
+            self.estimator.add(self._read_clock(), b.t_ref)
 
     def _on_supervisor(self, key: str, present: bool) -> None:
         self.supervisor_up = present
@@ -95,9 +115,8 @@ class _Process:
                   cfg.silence_s, "gone" if gone else "silent", ", exiting" if gone else " until it returns")
         a.counts["supervisor_timeouts"] += 1
         events.emit(events.SafeStop(id=cfg.id, t=self.last[1], supervisor_gone=gone))
-        self.control_pub.put(encode_control(Control(step=self.last[0], u=tuple(cfg.model.safe_input()),
-                                                    source=SUPERVISOR_LOST, solve_ms=0.0, cost=float("nan"),
-                                                    offset_estimate=a.offset)))
+        self._send_control(Control(step=self.last[0], u=tuple(cfg.model.safe_input()), source=SUPERVISOR_LOST,
+                                   solve_ms=0.0, cost=float("nan"), offset_estimate=a.offset))
         return gone
 
     def answer(self, m: Measurement) -> None:
@@ -110,35 +129,37 @@ class _Process:
         else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
             a.offset = cfg.clock.at(m.t_ref) - m.t_ref
             now = m.t_ref
-        for _ in range(m.n_deliveries):  # lockstep: what is due is announced
+        taken = 0
+        while taken < m.n_deliveries:  # lockstep: what is due is announced; forgeries are not counted
             d = self.deliveries.get(timeout=cfg.silence_s)
             if d is None:
                 a.counts["missing_deliveries"] += 1
                 break
-            a.receive(d[1], now)
+            if (packet := self._delivered(d)) is not None:
+                taken += 1
+                a.receive(packet, now)
         for d in self.deliveries.drain():  # wall clock: nothing is announced, take what has arrived
-            a.receive(d[1], now)
+            if (packet := self._delivered(d)) is not None:
+                a.receive(packet, now)
         control, packet = a.step(now, np.asarray(m.x))
         if a.seq == 1:
             events.emit(events.FirstSolve(id=cfg.id, age_s=process_age_s(), rss_mb=peak_rss_mb()))
-        self.plan_pub.put(packet)
-        self.control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+        self.plan_pub.put(self.sealer.seal(self.keys.plan(cfg.id), packet))
+        self._send_control(Control(**{**control.__dict__, "step": m.step}))
 
-    def next_measurement(self) -> Measurement | None:
-        """The newest measurement (wall clock, fallen behind: the others are skipped), or None on silence."""
+    def next_measurement(self) -> Measurement | None | bool:
+        """The newest valid measurement (wall clock, fallen behind: the others are skipped); None on
+        silence; False when only refused ones came (a forgery must neither count as a measurement nor
+        hide a genuine one)."""
         item = self.measurements.get(timeout=self.cfg.silence_s)
         if item is None:
             return None
-        newer = self.measurements.drain()
-        if newer:
-            self.agent.counts["skipped_measurements"] += len(newer)
-            item = newer[-1]
-        try:
-            return decode_measurement(item[1])
-        except MessageError as exc:
-            self.agent.counts["bad_measurements"] += 1
-            log.warning("agent %d: measurement rejected: %s", self.cfg.id, exc)
-            return self.next_measurement()
+        valid = [m for m in (self._read("measure", k, d, lambda b: decode_measurement(b, nx=self.cfg.model.n))
+                             for k, d in [item, *self.measurements.drain()]) if m is not None]
+        if not valid:
+            return False
+        self.agent.counts["skipped_measurements"] += len(valid) - 1
+        return valid[-1]
 
     def close(self) -> None:
         self.measurements.close()
@@ -151,6 +172,8 @@ class _Process:
         silent = False
         while True:
             m = self.next_measurement()
+            if m is False:
+                continue
             if m is None:  # said once per silence; the supervisor applies it if it comes back
                 if self.safe_stop() if not silent else (self.supervisor_seen and not self.supervisor_up):
                     return EXIT_SUPERVISOR_LOST
@@ -164,16 +187,18 @@ class _Process:
             self.answer(m)
 
 
-def main(cfg: AgentConfig) -> int:
+def main(cfg: AgentConfig, key: bytes | None = None, tls: Tls | None = None) -> int:
+    """The agent over Zenoh; every message in the run's envelope under ``key`` (None: an insecure run)."""
     # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
     codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), np.zeros((cfg.Np + 1, cfg.model.nz)))
-    with open_session(connector(cfg.endpoint)) as session:
-        proc = _Process(cfg, ZenohTransport(session))
+    with open_session(connector(cfg.endpoint, tls)) as session:
+        proc = _Process(cfg, ZenohTransport(session), key)
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
         code = proc.run()
         proc.close()
     counts = dict(proc.agent.counts)
-    log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, counts, peak_rss_mb())
+    log.info("agent %d done: %s, refused %s, peak RSS %.0f MB", cfg.id, counts, proc.agent.rejections.summary(),
+             peak_rss_mb())
     if code == 0:
         events.emit(events.Done(id=cfg.id, counts=counts, rss_mb=peak_rss_mb()))
     return code

@@ -39,3 +39,20 @@ def line_fleet(tmp_path: Path, n: int, codec: str = "nnlm:8", extra: str = "") -
     path = tmp_path / f"line{n}.toml"
     path.write_text(head + "\n".join(agents) + "\n" + graph + tail)
     return path
+def corrupt(data, frame: bytes) -> bytes:
+    """``frame`` with one corruption drawn by hypothesis (``data`` is st.data()): a bit flip, a
+    truncation, an extension or a splice of a few bytes."""
+    from hypothesis import strategies as st
+
+    out = bytearray(frame)
+    op = data.draw(st.sampled_from(["flip", "truncate", "extend", "splice"]))
+    i = data.draw(st.integers(0, len(out) - 1))
+    if op == "flip":
+        out[i] ^= data.draw(st.integers(1, 255))
+    elif op == "truncate":
+        out = out[:i]
+    elif op == "extend":
+        out += data.draw(st.binary(min_size=1, max_size=16))
+    else:
+        out[i:i] = data.draw(st.binary(min_size=1, max_size=8))
+    return bytes(out)

@@ -138,7 +138,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         scenario=scenario.name, seed=seed, clock=clock, n_agents=len(scenario.agents),
         **{k: core[k] for k in ("sim_time_s", "wall_time_s", "min_separation", "r_min", "collisions",
                                 "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures",
-                                "solves", "deadline_misses")},
+                                "solves", "deadline_misses", "authenticated", "rejected")},
         clock_sync={"offset_error_max": core["clock_offset_error_max"]}, **d, processes=processes)
     summary.write(out / "summary.json")
     return summary

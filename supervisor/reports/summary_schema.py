@@ -85,6 +85,8 @@ class Summary(_Written):
     solves: int
     clock_sync: ClockSync
     deadline_misses: int  # 0 in lockstep: simulated time waits for every solve
+    authenticated: bool  # every message under the run's key (False: an --insecure run)
+    rejected: dict  # messages refused: the supervisor's by reason and by kind and sender, each agent's by kind
     formation_error: FormationError
     compression: Compression
     small_gain: dict

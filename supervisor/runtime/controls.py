@@ -3,18 +3,17 @@ summary counts of them: solve times, solver sources, codec and clock errors, dea
 
 from __future__ import annotations
 
-import logging
 import math
 
 import numpy as np
 
+from bus.envelope import Refusal
 from bus.messages import SUPERVISOR_LOST, MessageError, decode_control
+from supervisor.runtime.boundary import Boundary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.faults import Faults
 from supervisor.runtime.plant import Plants
 from supervisor.runtime.recorder import Recorder
-
-log = logging.getLogger("dnmpc.supervisor")
 
 
 def spread(v: list[float]) -> dict:
@@ -23,8 +22,8 @@ def spread(v: list[float]) -> dict:
 
 
 class Controls:
-    def __init__(self, cfg: SupervisorConfig, plants: Plants, faults: Faults, rec: Recorder):
-        self.cfg, self.plants, self.faults, self.rec = cfg, plants, faults, rec
+    def __init__(self, cfg: SupervisorConfig, plants: Plants, faults: Faults, rec: Recorder, boundary: Boundary):
+        self.cfg, self.plants, self.faults, self.rec, self.boundary = cfg, plants, faults, rec, boundary
         self.spec = {p.id: p for p in cfg.plants}
         self.solve_ms: list[float] = []
         self.codec_err: list[float] = []
@@ -42,13 +41,15 @@ class Controls:
 
     def handle(self, sender: int, data: bytes, t: float, n: int) -> str:
         """One control at fine step n: "control" (an answer), "unasked" (a safe stop on our silence),
-        "late" (from an agent taken down) or "bad"."""
+        "late" (from an agent taken down); an authentic control whose content is refused is counted and
+        dropped but is still "control", its agent's answer (it will not send another)."""
         try:
-            c = decode_control(data)
+            c = decode_control(data, nu=len(self.spec[sender].u_lower))
         except MessageError as exc:
             self.rejected += 1
-            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
-            return "bad"
+            self.boundary.rejections.add("control", sender, Refusal.invalid, exc)
+            return "control"
+        self.boundary.agent_rejections[sender] = dict(c.rejected)
         if sender in self.faults.down:  # the last word of a killed process: its vehicle stays without thrust
             return "late"
         self.plants.apply(sender, c.u)

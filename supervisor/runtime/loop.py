@@ -23,6 +23,7 @@ import os
 import time
 
 from bus import events
+from bus.envelope import Refusal
 from bus.keys import RunKeys
 from bus.messages import (
     Beacon,
@@ -30,9 +31,11 @@ from bus.messages import (
     encode_beacon,
     encode_measurement,
 )
-from bus.session import connector, listener, open_session
+from bus.packet import PacketError
+from bus.session import Tls, connector, listener, open_session
 from bus.transport import Inbox, Transport, ZenohTransport
 from supervisor.reports.summary import write_summary
+from supervisor.runtime.boundary import Boundary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.controls import Controls, spread
 from supervisor.runtime.faults import READY_TIMEOUT_S, Faults
@@ -51,10 +54,11 @@ BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
 class Supervisor:
     """One run: the clock and the transport around the plants, the emulator and the faults."""
 
-    def __init__(self, cfg: SupervisorConfig, transport: Transport):
+    def __init__(self, cfg: SupervisorConfig, transport: Transport, key: bytes | None = None):
         self.cfg = cfg
         self.keys = keys = RunKeys(cfg.run)
         self.ids = [p.id for p in cfg.plants]
+        self.boundary = Boundary(keys, self.ids, key)  # every frame opened or sealed under the run's key
         self.wall = cfg.clock == "wall"
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
@@ -65,9 +69,9 @@ class Supervisor:
         self.measure = {i: transport.publisher(keys.measure(i)) for i in self.ids}
         self.deliver = {i: transport.publisher(keys.deliver(i)) for i in self.ids}
         self.beacon = transport.publisher(keys.clock())
-        self.live = Liveliness(transport, keys)
+        self.live = Liveliness(transport, keys, set(self.ids), self.boundary.rejections)
         self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up)
-        self.controls = Controls(cfg, self.plants, self.faults, self.rec)
+        self.controls = Controls(cfg, self.plants, self.faults, self.rec, self.boundary)
         self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
@@ -87,11 +91,18 @@ class Supervisor:
     # -- messages ----------------------------------------------------------------------------------
 
     def _handle(self, item, t: float, n: int) -> tuple[str, int]:
-        """A plan (carried along the graph) or a control (applied now); returns what it was."""
-        key, data = item
-        kind, sender = self.keys.classify(key)
+        """A plan (carried along the graph) or a control (applied now); returns what it was. A refused
+        frame ("bad") answers nothing; an authentic one with invalid content is counted and dropped but
+        is its agent's answer (it will not send another: lockstep must not wait for one)."""
+        opened = self.boundary.open(*item)
+        if opened is None:
+            return "bad", -1
+        kind, sender, data = opened
         if kind == "plan":
-            self.net.carry(sender, data, t)
+            try:
+                self.net.carry(sender, data, t)
+            except PacketError as exc:
+                self.boundary.rejections.add("plan", sender, Refusal.invalid, exc)
             return "plan", sender
         return self.controls.handle(sender, data, t, n), sender
 
@@ -99,7 +110,7 @@ class Supervisor:
         """Measurements to the agents due; in lockstep, wait until each has sent its plan and control."""
         for i in due:
             # wall: nothing is announced; the agent takes whatever has arrived
-            self.measure[i].put(encode_measurement(Measurement(
+            self.boundary.send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
@@ -138,15 +149,15 @@ class Supervisor:
             for item in self.inbox.drain():
                 self._handle(item, t, n)
             if n % round(BEACON_EVERY_S / cfg.h) == 0:  # lockstep needs none: each measurement is a beacon
-                self.beacon.put(encode_beacon(Beacon(seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t,
-                                                     epoch=self.epoch, rtf=cfg.rtf)))
+                self.boundary.send(self.beacon, self.keys.clock(), encode_beacon(Beacon(
+                    seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t, epoch=self.epoch, rtf=cfg.rtf)))
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
         stalled = self.faults.act(t, self.ids)
         self.run0 += stalled  # wall clock: the world paused with the supervisor, the agents' clocks too
         self.epoch += stalled
-        for dst, data in self.net.release(t, self.faults.down):
-            self.deliver[dst].put(data)
+        for dst, data in self.net.release(t, self.faults.down):  # sealed now: the stamp is the delivery's
+            self.boundary.send(self.deliver[dst], self.keys.deliver(dst), data)
             self.announced[dst] += 1
         due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
         for i in due:
@@ -172,7 +183,7 @@ class Supervisor:
         t_end = n_steps * cfg.h
         self._progress(t_end)  # the end, for the progress bar
         for i in self.ids:
-            self.measure[i].put(encode_measurement(Measurement(
+            self.boundary.send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
         self.live.close()
@@ -188,14 +199,17 @@ class Supervisor:
             "collisions": int(p.collisions), "constraint_violations": int(p.violations),
             "packets": {**self.net.stats, "rejected": self.net.stats["rejected"] + self.controls.rejected},
             "delay_s": spread(d), **self.controls.core(), "faults": self.faults.log,
+            "rejected": self.boundary.rejected(), "authenticated": self.boundary.authenticated,
         }
 
 
-def main(cfg: SupervisorConfig) -> int:
-    """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
+def main(cfg: SupervisorConfig, key: bytes | None = None, tls: Tls | None = None) -> int:
+    """Run the supervisor of ``cfg`` and write the run's summary; the exit code. Messages are sealed and
+    opened under ``key`` (None: an --insecure run)."""
     (cfg.out / "summary.json").unlink(missing_ok=True)  # a run directory used before: never its old summary
-    with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
-        core = Supervisor(cfg, ZenohTransport(session)).run()
+    session_cfg = connector(cfg.endpoint, tls) if cfg.through_router else listener(cfg.endpoint, tls)
+    with open_session(session_cfg) as session:
+        core = Supervisor(cfg, ZenohTransport(session), key).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",

@@ -16,7 +16,8 @@ from agents.design.lipschitz import Measure
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Finite numbers everywhere: an inf or NaN in a scenario is a typo, never a setting.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class AgentSpec(_Strict):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from agents.process import EXIT_SUPERVISOR_LOST, _Process
+from bus.envelope import Opener, Sealer
 from bus.keys import RunKeys
 from bus.messages import SUPERVISOR_LOST, Measurement, decode_control, encode_measurement
 from bus.transport import Inbox, MemoryTransport
@@ -97,17 +98,17 @@ def test_an_agent_whose_supervisor_is_gone_stops_its_vehicle_and_exits(lone_agen
     token.undeclare()
     thread.join(timeout=2.0)
     assert not thread.is_alive() and result["code"] == EXIT_SUPERVISOR_LOST
-    c = decode_control(controls.get(timeout=0)[1])
+    c = decode_control(Opener(None).open(*controls.get(timeout=0)))  # an insecure run's envelope
     assert c.source == SUPERVISOR_LOST and np.allclose(c.u, 0.0)  # the AUV's safe stop: thrust off
 
 
 def test_an_agent_whose_supervisor_stalls_waits_and_stops_on_the_stop_message(lone_agent):
     hub, keys, _, controls, thread, result = lone_agent
     c = controls.get(timeout=2.0)  # its safe stop after 0.3 s of silence
-    assert c is not None and decode_control(c[1]).source == SUPERVISOR_LOST
+    assert c is not None and decode_control(Opener(None).open(*c)).source == SUPERVISOR_LOST
     assert thread.is_alive()  # the supervisor's token is still there: a stall, not a death
-    hub.publisher(keys.measure(1)).put(encode_measurement(
-        Measurement(step=0, t_ref=0.0, x=(0.0,) * 6, n_deliveries=0, stop=True)))
+    hub.publisher(keys.measure(1)).put(Sealer(None).seal(keys.measure(1), encode_measurement(
+        Measurement(step=0, t_ref=0.0, x=(0.0,) * 6, n_deliveries=0, stop=True))))
     thread.join(timeout=2.0)
     assert result["code"] == 0
 
