@@ -54,6 +54,7 @@ class AgentConfig:
     constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
     silence_s: float = 30.0
     clock: LocalClock = LocalClock()  # this agent's own clock (offset, drift from reference time)
+    lease_ms: int | None = None  # the Zenoh lease (bus/session.py); None: Zenoh's
 
 
 @dataclass

@@ -45,7 +45,7 @@ def main(cfg: AgentConfig) -> int:
     # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
     warm = np.zeros((cfg.Np + 1, cfg.model.nz))
     codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), warm)
-    with open_session(connector(cfg.endpoint)) as session:
+    with open_session(connector(cfg.endpoint, cfg.lease_ms)) as session:
         measurements = Inbox(session, keys.measure(cfg.id))
         deliveries = Inbox(session, keys.deliver(cfg.id))
         plan_pub = publisher(session, keys.plan(cfg.id))

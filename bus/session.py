@@ -52,9 +52,18 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def listener(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
+# The Zenoh lease: a session whose peer is silent this long is closed (its liveliness tokens go).
+# Zenoh's default is 10 s; `dnmpc cluster up` shortens it so a cut link is noticed within about 1 s.
+LEASE_KEY = "transport/link/tx/lease"
+
+
+def _lease(lease_ms: int | None) -> dict:
+    return {} if lease_ms is None else {LEASE_KEY: lease_ms}
+
+
+def listener(endpoint: str = DEFAULT_ENDPOINT, lease_ms: int | None = None) -> SessionConfig:
     """The session others connect to (the supervisor's, or a benchmark's server)."""
-    return SessionConfig(mode=Mode.peer, listen=(endpoint,))
+    return SessionConfig(mode=Mode.peer, listen=(endpoint,), extra=_lease(lease_ms))
 
 
 # A client waits for its endpoint rather than failing: agents may start before
@@ -63,11 +72,12 @@ CONNECT_TIMEOUT_MS = 30_000
 CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 500, "period_increase_factor": 1.5}
 
 
-def connector(endpoint: str = DEFAULT_ENDPOINT) -> SessionConfig:
-    """A session that connects to ``endpoint`` (an agent's), retrying until it listens."""
+def connector(endpoint: str = DEFAULT_ENDPOINT, lease_ms: int | None = None) -> SessionConfig:
+    """A session that connects to ``endpoint`` (an agent's), retrying until it listens, and again
+    after its session is lost (the retry period caps the time to reconnect once the link is back)."""
     return SessionConfig(mode=Mode.client, connect=(endpoint,),
                          extra={"connect/exit_on_failure": False, "connect/timeout_ms": CONNECT_TIMEOUT_MS,
-                                "connect/retry": CONNECT_RETRY})
+                                "connect/retry": CONNECT_RETRY, **_lease(lease_ms)})
 
 
 def open_session(config: SessionConfig) -> zenoh.Session:

@@ -20,6 +20,9 @@ app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_
                   help="Robust distributed NMPC of vehicle fleets over Zenoh.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; results as JSON with --json.")
 app.add_typer(bench_app, name="bench")
+cluster_app = typer.Typer(no_args_is_help=True, help="A local cluster: every process in its own network namespace "
+                          "(needs root).")
+app.add_typer(cluster_app, name="cluster")
 
 
 class ClockMode(StrEnum):
@@ -196,6 +199,9 @@ def supervisor_cmd(
     duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds (default: the scenario's)."),
     clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
     rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
+    netns_tag: str = typer.Option("", "--netns-tag", help="The network namespaces of `dnmpc cluster up` "
+                                  "(the agents' real links to cut)."),
+    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
     import shutil
@@ -207,7 +213,8 @@ def supervisor_cmd(
     _logging()
     sc = _fleet(scenario)
     seed = sc.seed if seed < 0 else seed
-    cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
+    cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect),
+                            netns_tag or None, lease_ms)
     Path(out).mkdir(parents=True, exist_ok=True)  # the run keeps what it ran: `dnmpc report` recomputes from it
     shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
     code = loop.main(cfg)
@@ -221,13 +228,14 @@ def agent_cmd(
     agent_id: int = typer.Option(..., "--id", help="Agent id in the scenario."),
     connect: str = typer.Option("tcp/127.0.0.1:7447", "--connect", help="The supervisor's Zenoh endpoint."),
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
+    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
 ) -> None:
     """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
     from agents import process
     from supervisor.scenario.fleet_config import agent_config
 
     _logging()
-    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run))
+    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run, lease_ms))
     if code:
         raise typer.Exit(code)
 
@@ -256,6 +264,48 @@ def up_cmd(
         print(summary.read_text())
     if code:
         raise typer.Exit(code)
+
+
+@cluster_app.command("up")
+def cluster_up_cmd(
+    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    router: bool = typer.Option(False, "--router", help="Everyone connects to a Zenoh router in its own namespace."),
+    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
+    seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
+    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
+    out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+) -> None:
+    """`dnmpc up` over real networking: supervisor, agents (and router) in network namespaces on a bridge;
+    the scenario's real links ([[network.links]] agent = I: cut, bandwidth_kbit) are cut and capped."""
+    from pathlib import Path
+
+    from supervisor.launch.cluster import cluster_up
+    from supervisor.launch.netns import require_root
+
+    require_root("dnmpc cluster up")
+    sc = _fleet(scenario)
+    seed = sc.seed if seed < 0 else seed
+    folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
+    code = cluster_up(scenario, sc, seed, duration, folder, str(clock), rtf, router)
+    summary = folder / "summary.json"
+    if summary.exists():
+        print(summary.read_text())
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command("router")
+def router_cmd(
+    listen: str = typer.Option(..., "--listen", help="Zenoh endpoint to listen on."),
+    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
+) -> None:
+    """A Zenoh router (router-mode session) until SIGINT/SIGTERM: what `dnmpc cluster up --router` runs."""
+    from bus.session import LEASE_KEY
+    from supervisor.launch import router
+
+    _logging()
+    raise typer.Exit(router.main(listen, {LEASE_KEY: lease_ms} if lease_ms else None))
 
 
 @app.command("sweep")

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bus.session import free_endpoint
@@ -95,7 +96,7 @@ class _Fleet:
         role, i = key
         p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              env=self.env)
-        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
+        prefix = f"[agent {i}]" if role == "agent" else f"[{role}]"
         t = threading.Thread(target=self._pump, args=(p, prefix, role), daemon=True)
         t.start()
         self.current[key] = p
@@ -134,10 +135,12 @@ class _Fleet:
                 sys.stderr.write(f"dnmpc up: fault: restarted agent {i} (pid {p.pid}) at t {t:.2f} s\n")
                 self.actions.append({"action": "restart_agent", "id": i, "pid": p.pid})
 
-    def failed_agent(self) -> tuple[int, int] | None:
+    def failed(self) -> tuple[str, int, int] | None:
+        """An agent or the router that died unasked: its role, id and exit code. An agent that ended
+        well (code 0) took the supervisor's stop, which may reach it before the supervisor exits."""
         for (role, i), p in self.current.items():
-            if role == "agent" and p.poll() is not None and p.pid not in self.killed:
-                return i, p.returncode
+            if role != "supervisor" and p.poll() not in (None, 0) and p.pid not in self.killed:
+                return role, i, p.returncode
         return None
 
     def stop(self) -> None:
@@ -173,17 +176,37 @@ class _Fleet:
         return sorted(out + self.safe_stops, key=lambda f: f["t"])
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Where the processes of a run are and how they reach one another: by default all on this
+    host's loopback, the supervisor listening; `dnmpc cluster up` puts each in a network
+    namespace of its own (a command prefix) and may add a router that everyone connects to."""
+
+    endpoint: str  # where the supervisor (or the router) listens and the others connect
+    router: bool = False  # a router process listens at ``endpoint``; the supervisor connects too
+    prefix: dict[tuple[str, int], tuple[str, ...]] = field(default_factory=dict)  # per (role, id)
+    options: tuple[str, ...] = ()  # options of every process
+    supervisor_options: tuple[str, ...] = ()
+
+    def commands(self, cli: list[str], supervisor: list[str], agent_ids: list[int], agent: list[str]) -> dict:
+        """The command line of every process, by (role, id); the router's first (it starts first)."""
+        roles = {("router", 0): [*cli, "router", "--listen", self.endpoint]} if self.router else {}
+        roles[("supervisor", 0)] = [*supervisor, "--connect" if self.router else "--listen", self.endpoint,
+                                    *self.supervisor_options]
+        roles |= {("agent", i): [*agent, "--id", str(i), "--connect", self.endpoint] for i in agent_ids}
+        return {k: [*self.prefix.get(k, ()), *cmd, *self.options] for k, cmd in roles.items()}
+
+
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
-    endpoint = free_endpoint()
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0,
+       placement: Placement | None = None) -> int:
+    placement = placement or Placement(free_endpoint())
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
-    sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
+    sup_cmd = [*cli, "supervisor", scenario_path, "--run", run, "--out", str(out),
                "--seed", str(seed), "--clock", clock, "--rtf", str(rtf)] + (
                    ["--duration", str(duration)] if duration is not None else [])
-    roles = {("supervisor", 0): sup_cmd} | {
-        ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run]
-        for i in agent_ids}
+    roles = placement.commands(cli, sup_cmd, agent_ids, [*cli, "agent", scenario_path, "--run", run])
     bar = _Bar()
     fleet = _Fleet(roles, bar)
     sup = fleet.current[("supervisor", 0)]
@@ -191,10 +214,10 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
     try:
         while sup.poll() is None:
             fleet.act()
-            dead = fleet.failed_agent()
+            dead = fleet.failed()
             if dead:
-                i, rc = dead
-                sys.stderr.write(f"dnmpc up: agent {i} exited with code {rc}; stopping the run\n")
+                role, i, rc = dead
+                sys.stderr.write(f"dnmpc up: {role} {i} exited with code {rc}; stopping the run\n")
                 code = 1
                 break
             time.sleep(0.02)

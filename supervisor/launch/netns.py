@@ -94,6 +94,17 @@ def sweep() -> list[str]:
     return gone
 
 
+def set_link(netns: str, up: bool) -> None:
+    """Bring the interface of a member's namespace up or down: down, its route goes and every packet
+    to or from it is lost (a connect fails at once; TCP retransmits into nothing)."""
+    _run("ip", "-n", netns, "link", "set", IFNAME, "up" if up else "down")
+
+
+def member_netns(tag: str, label: str) -> str:
+    """The namespace of member ``label`` of the cluster ``tag`` (what the supervisor is told)."""
+    return f"{tag}-{label}"
+
+
 @dataclass(frozen=True)
 class Member:
     """One process's namespace: its name, the bridge-side end of its veth pair, its address."""
@@ -144,7 +155,7 @@ class Cluster:
         """A new namespace for ``label`` (e.g. "supervisor", "agent-3"), wired to the bridge and up."""
         if not _LABEL.match(label) or label == "hub" or label in self.members:
             raise ValueError(f"member label: {label!r} must be new, not 'hub', and of a-z, 0-9, '-'")
-        m = Member(label=label, netns=f"{self.tag}-{label}", port=f"p{len(self.members) + 1}",
+        m = Member(label=label, netns=member_netns(self.tag, label), port=f"p{len(self.members) + 1}",
                    address=str(next(self._hosts)))
         self.members[label] = m  # before the first command: close() removes it even half made
         _run("ip", "netns", "add", m.netns)
@@ -156,9 +167,7 @@ class Cluster:
         return m
 
     def set_link(self, label: str, up: bool) -> None:
-        """Bring the member's own interface up or down: down, its route goes and every packet
-        to or from it is lost (a connect fails at once; TCP retransmits into nothing)."""
-        _run("ip", "-n", self.members[label].netns, "link", "set", IFNAME, "up" if up else "down")
+        set_link(self.members[label].netns, up)
 
     def limit(self, label: str, kbit: float) -> None:
         """Cap the member's link at ``kbit`` kbit/s both ways: tbf on both ends of its veth pair."""

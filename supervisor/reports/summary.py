@@ -139,6 +139,7 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         "clock_sync": {"offset_error_max": core["clock_offset_error_max"]},
         "deadline_misses": core["deadline_misses"],  # 0 in lockstep: simulated time waits for every solve
         **d,
+        **({"network_real": core["network_real"]} if "network_real" in core else {}),  # a cluster run's
         "processes": processes,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

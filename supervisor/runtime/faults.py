@@ -6,18 +6,20 @@ from __future__ import annotations
 from supervisor.runtime.recorder import Recorder
 
 
-def schedule(faults: tuple) -> list[tuple[float, str, object]]:
-    """(t, kind, fault) by time: a kill_agent is a kill and, with restart_at, a restart."""
+def schedule(faults: tuple, cuts: tuple = ()) -> list[tuple[float, str, object]]:
+    """(t, kind, fault) by time: a kill_agent is a kill and, with restart_at, a restart; a real link's
+    cut a cut and a restore (stable: a restore comes before a cut that starts at its end)."""
     kills = [f for f in faults if f.action == "kill_agent"]
     return sorted([(f.t, "kill", f) for f in kills]
                   + [(f.restart_at, "restart", f) for f in kills if f.restart_at is not None]
-                  + [(f.t, f.action, f) for f in faults if f.action != "kill_agent"], key=lambda e: e[0])
+                  + [(f.t, f.action, f) for f in faults if f.action != "kill_agent"]
+                  + [e for c in cuts for e in ((c.start, "cut", c), (c.end, "restore", c))], key=lambda e: e[0])
 
 
 class Faults:
-    def __init__(self, faults: tuple, rec: Recorder):
+    def __init__(self, faults: tuple, rec: Recorder, cuts: tuple = ()):
         self.rec = rec
-        self.pending = schedule(faults)
+        self.pending = schedule(faults, cuts)
         self.down: set[int] = set()
         self.log: list[dict] = []
         self.rejoining: dict[int, dict] = {}  # restarted agents until their first control: their record
@@ -38,13 +40,14 @@ class Faults:
         self.rejoining.pop(i, None)
         self.note(record)
 
-    def bring_up(self, i: int, t: float, action: str) -> None:
+    def bring_up(self, i: int, t: float, action: str) -> dict:
         self.down.discard(i)
         self.restarting.discard(i)
         record = {"t": t, "action": action, "id": i, "rejoin_s": None}  # rejoin_s: at its first control
         self.rejoining[i] = record
         self.log.append(record)
         self.rec.event("fault", t=t, action=action, id=i)
+        return record
 
     def answered(self, i: int, t: float) -> None:
         """Agent i's control at t: a restarted agent's first one is its rejoining."""

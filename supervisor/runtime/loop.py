@@ -40,6 +40,7 @@ from supervisor.runtime.counters import Counters, spread
 from supervisor.runtime.faults import Faults
 from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.network.emulator import Emulator
+from supervisor.runtime.network.real_links import CutLog
 from supervisor.runtime.plant import Plants
 from supervisor.runtime.recorder import Recorder
 
@@ -68,7 +69,8 @@ class Supervisor:
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
         self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec)
-        self.faults = Faults(cfg.faults, self.rec)
+        self.faults = Faults(cfg.faults, self.rec, cfg.real_links.cuts if cfg.real_links else ())
+        self.cuts = CutLog(cfg.real_links)
         self.counters = Counters()
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
@@ -89,14 +91,44 @@ class Supervisor:
 
     def _bring_up(self, i: int, t: float, action: str) -> None:
         self.announced[i] = 0  # it takes only what is delivered from now on
-        self.faults.bring_up(i, t, action)
+        cut = self.cuts.back(i, t, self.net.stats["lost_down"])  # its session reconnected after a cut?
+        record = self.faults.bring_up(i, t, "link_restored" if cut is not None else action)
+        if cut is not None:
+            cut["_fault"] = record  # rejoin_s: at its first control
 
     def _lost(self, i: int, t: float) -> None:
+        if (cut := self.cuts.noticed(i, t, self.net.stats["lost_down"])) is not None:
+            log.warning("supervisor: agent %d unreachable (link cut) at t %.2f s, %.2f s after the cut",
+                        i, t, cut["detect_wall_s"])
+            self._take_down(i, {"t": t, "action": "link_cut", "id": i})
+            return
         log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
         self._take_down(i, {"t": t, "action": "agent_lost", "id": i})
 
+    def _cut(self, c, t: float) -> None:
+        """Bring agent c.id's interface down. Lockstep: simulated time waits until the network notices
+        (the agent's liveliness goes when the Zenoh lease runs out), then the agent is down, as a
+        killed one is; wall clock: it goes down when liveliness says so (decisions D-C1)."""
+        log.warning("supervisor: fault: link of agent %d cut at t %.2f s", c.id, t)
+        self.cuts.cut(c)
+        if not self.wall:
+            self.live.wait({c.id}, False, FAULT_TIMEOUT_S, f"link cut of agent {c.id}")
+            self._lost(c.id, t)
+
+    def _restore(self, c, t: float) -> None:
+        """Bring the interface up again. Lockstep: simulated time waits until the agent's session has
+        reconnected (its liveliness is back); wall clock: it is up when it is."""
+        log.warning("supervisor: fault: link of agent %d restored at t %.2f s", c.id, t)
+        if self.cuts.restore(c) and not self.wall:
+            self.live.wait({c.id}, True, READY_TIMEOUT_S, f"link restore of agent {c.id}")
+            self._bring_up(c.id, t, "link_restored")
+
     def _apply_fault(self, kind: str, f, t: float) -> None:
-        if kind in ("kill", "restart"):
+        if kind == "cut":
+            self._cut(f, t)
+        elif kind == "restore":
+            self._restore(f, t)
+        elif kind in ("kill", "restart"):
             log.info(FAULT_FORMAT, kind, f.id, t)  # `dnmpc up` does it
             if kind == "kill":
                 if not self.wall:
@@ -125,7 +157,8 @@ class Supervisor:
         present, down = self.live.watch(), self.faults.down
         for i in sorted((set(self.ids) - present) - down):  # gone without a schedule: down until back
             self._lost(i, t)
-        for i in sorted(down & present):  # back: restarted (wall clock), or by its container's policy
+        for i in sorted((down & present) - self.cuts.held()):
+            # back: restarted (wall clock), reconnected after its link's return, or by its container's policy
             self._bring_up(i, t, "restart_agent" if i in self.faults.restarting else "agent_back")
 
     # -- messages ----------------------------------------------------------------------------------
@@ -166,6 +199,7 @@ class Supervisor:
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
+            self.cuts.unreached(i)
         if self.wall:
             return
         waiting = {("plan", i) for i in due} | {("control", i) for i in due}
@@ -207,6 +241,7 @@ class Supervisor:
         for dst, data in self.net.release(t, self.faults.down):
             self.deliver[dst].put(data)
             self.announced[dst] += 1
+            self.cuts.unreached(dst)
         due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
         for i in due:
             self.next_k[i] += 1
@@ -244,12 +279,14 @@ class Supervisor:
             "sim_time_s": sim_s, "wall_time_s": wall_s, "min_separation": p.min_sep, "r_min": self.cfg.r_min,
             "collisions": int(p.collisions), "constraint_violations": int(p.violations),
             "packets": self.net.stats, "delay_s": spread(d), **self.counters.core(), "faults": self.faults.log,
+            **({"network_real": real} if (real := self.cuts.summary()) is not None else {}),
         }
 
 
 def main(cfg: SupervisorConfig) -> int:
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
-    with open_session(connector(cfg.endpoint) if cfg.through_router else listener(cfg.endpoint)) as session:
+    session_cfg = (connector if cfg.through_router else listener)(cfg.endpoint, cfg.lease_ms)
+    with open_session(session_cfg) as session:
         core = Supervisor(cfg, session).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])

@@ -15,6 +15,7 @@ from agents.reference import WaypointPath
 from bus.clock import LocalClock
 from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
+from supervisor.runtime.network.real_links import Cut, RealLinks
 from supervisor.scenario.schema import FLEET_CONSTRAINED_STATES, FleetScenario, ScenarioError, fleet_model
 
 # Fine integration step of the true plants; every agent's T must be a multiple of it.
@@ -28,7 +29,7 @@ def _spec(sc: FleetScenario, agent_id: int):
     raise ScenarioError(f"{sc.name}: --id {agent_id}: no such agent (ids {[a.id for a in sc.agents]})")
 
 
-def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
+def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, lease_ms: int | None = None) -> AgentConfig:
     a = _spec(sc, agent_id)
     d = sc.defaults
     model = fleet_model(sc, a)
@@ -53,13 +54,16 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
-        clock=LocalClock(a.clock.offset, a.clock.drift),
+        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms,
     )
 
 
 def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
                       duration: float | None, clock: str = "lockstep", rtf: float = 1.0,
-                      through_router: bool = False) -> SupervisorConfig:
+                      through_router: bool = False, netns_tag: str | None = None,
+                      lease_ms: int | None = None) -> SupervisorConfig:
+    """The supervisor's configuration; ``netns_tag``: the namespaces of a cluster run (`dnmpc cluster up`),
+    which the scenario's real links (cut, bandwidth_kbit) need."""
     plants = []
     for a in sc.agents:
         model = fleet_model(sc, a)
@@ -84,7 +88,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         for src in srcs:
             receivers[src].append(dst)
     net = sc.network
-    overrides = {(ln.src, ln.dst): ln for ln in net.links}
+    overrides = {(ln.src, ln.dst): ln for ln in net.links if ln.agent is None}
     links = {}
     for src, dsts in receivers.items():
         for dst in dsts:
@@ -103,8 +107,21 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     if overrides:
         src, dst = next(iter(overrides))
         raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")
+    real = None
+    if sc.real_links:
+        if netns_tag is None:
+            i = next(iter(sc.real_links))
+            raise ScenarioError(f"{sc.name}: network.links: agent = {i}: a real link (cut, bandwidth_kbit) needs "
+                                "`dnmpc cluster up` (network namespaces)")
+        real = RealLinks(tag=netns_tag, cuts=tuple(sorted(Cut(i, *iv) for i, ln in sc.real_links.items()
+                                                          for iv in ln.cut)),
+                         bandwidth_kbit={i: ln.bandwidth_kbit for i, ln in sc.real_links.items()
+                                         if ln.bandwidth_kbit is not None})
+    elif netns_tag is not None:
+        real = RealLinks(tag=netns_tag)
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
                             record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf,
-                            through_router=through_router, faults=tuple(sc.faults), scenario=sc)
+                            through_router=through_router, faults=tuple(sc.faults), real_links=real,
+                            lease_ms=lease_ms, scenario=sc)

@@ -185,14 +185,37 @@ class BurstSpec(_Strict):
 
 
 class LinkSpec(_Strict):
-    """Settings of one directed link, overriding the network's defaults."""
+    """Either one directed link's emulated settings (from, to), overriding the network's defaults,
+    or an agent's real link in `dnmpc cluster up` (agent): its interface goes down over each
+    ``cut`` interval of simulated time, and tbf caps it at ``bandwidth_kbit`` (decisions D-C1)."""
 
-    src: int = Field(alias="from")
-    dst: int = Field(alias="to")
+    src: int | None = Field(None, alias="from")
+    dst: int | None = Field(None, alias="to")
     delay: Delay | None = None
     loss: float | None = Field(None, ge=0, le=1)
     burst: BurstSpec | None = None
     down: list[list[float]] = Field(default_factory=list)  # [[start, end], ...] s
+    agent: int | None = None
+    cut: list[list[float]] = Field(default_factory=list)  # [[start, end], ...] s
+    bandwidth_kbit: float | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _kind(self):
+        emulated = self.delay, self.loss, self.burst, self.down or None
+        if self.agent is None:
+            if self.src is None or self.dst is None:
+                raise ValueError("a link needs from and to (an emulated link) or agent (a real one)")
+            if self.cut or self.bandwidth_kbit is not None:
+                raise ValueError("cut and bandwidth_kbit belong to an agent's real link: agent = I, no from/to")
+        elif self.src is not None or self.dst is not None or any(v is not None for v in emulated):
+            raise ValueError(f"agent {self.agent}'s real link takes only cut and bandwidth_kbit "
+                             "(from/to, delay, loss, burst, down are an emulated link's)")
+        for k, iv in enumerate(self.cut):
+            if len(iv) != 2 or not 0 <= iv[0] < iv[1]:
+                raise ValueError(f"cut.{k}: expected [start, end] with 0 <= start < end, got {iv}")
+            if k and iv[0] < self.cut[k - 1][1]:
+                raise ValueError(f"cut.{k}: {iv} starts before the previous cut ends")
+        return self
 
 
 class Partition(_Strict):
@@ -273,6 +296,12 @@ class FleetScenario(_Strict):
                     raise ValueError(f"{where}.restart_at: must come after t = {f.t}, got {f.restart_at}")
             elif f.id is not None or f.restart_at is not None:
                 raise ValueError(f"{where}: {f.action} takes no id or restart_at")
+        real = [ln.agent for ln in self.network.links if ln.agent is not None]
+        for i in real:
+            if i not in ids:
+                raise ValueError(f"network.links: agent = {i}: no such agent (ids {sorted(ids)})")
+            if real.count(i) > 1:
+                raise ValueError(f"network.links: agent = {i}: more than one real link")
         spans = sorted((f.t, f.restart_at if f.restart_at is not None else math.inf, f.id)
                        for f in self.faults if f.action == "kill_agent")
         for (t0, t1, i), (u0, _, j) in itertools.combinations(spans, 2):
@@ -284,6 +313,11 @@ class FleetScenario(_Strict):
     def leader(self) -> int:
         """The id of the one agent with role = "leader" (validated at load)."""
         return next(a.id for a in self.agents if a.role == "leader")
+
+    @property
+    def real_links(self) -> dict[int, LinkSpec]:
+        """The agents' real links (`dnmpc cluster up`): agent id -> its cuts and bandwidth."""
+        return {ln.agent: ln for ln in self.network.links if ln.agent is not None}
 
     @property
     def delta_bar(self) -> float:

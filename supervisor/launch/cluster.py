@@ -1,0 +1,66 @@
+"""`dnmpc cluster up`: `dnmpc up` with every process in a network namespace of its own.
+
+The supervisor, each agent and (with ``router``) a Zenoh router each get a
+namespace with one address on a bridge (supervisor/launch/netns.py); they talk
+over real TCP across it. The scenario's real links are set here (tbf caps) and cut
+by the supervisor at their simulated times. Every namespace goes at the end, on
+Ctrl-C, on SIGTERM, and when any process dies; a SIGKILLed launcher's are swept by
+the next cluster run.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+
+from supervisor.launch.launcher import Placement, up
+from supervisor.launch.netns import Cluster
+from supervisor.runtime.network.real_links import agent_label
+
+PORT = 7447  # every member has its own address: one well-known port suffices
+# The Zenoh lease of every session in the cluster: a cut link is noticed after 0.75-1 s
+# (keep-alives every lease/4) instead of Zenoh's 10 s (decisions D-C1).
+LEASE_MS = 1000
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def cluster_up(scenario_path: str, sc, seed: int, duration: float | None, out: Path, clock: str = "lockstep",
+               rtf: float = 1.0, router: bool = False) -> int:
+    """Run the fleet scenario ``sc`` (loaded from ``scenario_path``) in a cluster; the launcher's exit code."""
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops the run as Ctrl-C does
+    try:
+        with Cluster() as net:
+            sup = net.add("supervisor")
+            hub = net.add("router") if router else sup
+            agents = {a.id: net.add(agent_label(a.id)) for a in sc.agents}
+            for i, ln in sc.real_links.items():
+                if ln.bandwidth_kbit is not None:
+                    net.limit(agent_label(i), ln.bandwidth_kbit)
+            prefix = {("supervisor", 0): tuple(sup.prefix())} | {
+                ("agent", i): tuple(m.prefix()) for i, m in agents.items()}
+            if router:
+                prefix[("router", 0)] = tuple(hub.prefix())
+            placement = Placement(endpoint=f"tcp/{hub.address}:{PORT}", router=router, prefix=prefix,
+                                  options=("--lease-ms", str(LEASE_MS)), supervisor_options=("--netns-tag", net.tag))
+            code = up(scenario_path, list(agents), sc.name, seed, duration, out, clock, rtf, sc.supervisor_timeout,
+                      placement)
+            _describe(out, net, router)
+            return code
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _describe(out: Path, net: Cluster, router: bool) -> None:
+    """The cluster in the summary: each member's namespace and address."""
+    path = out / "summary.json"
+    if not path.exists():
+        return
+    summary = json.loads(path.read_text())
+    summary["cluster"] = {"router": router, "lease_ms": LEASE_MS,
+                          "members": {m.label: {"netns": m.netns, "address": m.address}
+                                      for m in net.members.values()}}
+    path.write_text(json.dumps(summary, indent=1) + "\n")
