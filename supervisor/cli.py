@@ -253,8 +253,10 @@ def up_cmd(
     from pathlib import Path
 
     from supervisor.launch.launcher import up
+    from supervisor.scenario.fleet_config import real_links
 
     sc = _fleet(scenario)
+    real_links(sc, None)  # none without the cluster: refused here, in one line
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
     code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,

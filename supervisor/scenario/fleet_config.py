@@ -58,6 +58,19 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, leas
     )
 
 
+def real_links(sc: FleetScenario, netns_tag: str | None) -> RealLinks | None:
+    """The scenario's real links in the cluster ``netns_tag``; an error if it has some and no cluster."""
+    if sc.real_links and netns_tag is None:
+        i = next(iter(sc.real_links))
+        raise ScenarioError(f"{sc.name}: network.links: agent = {i}: a real link (cut, bandwidth_kbit) needs "
+                            "`dnmpc cluster up` (network namespaces)")
+    if netns_tag is None:
+        return None
+    return RealLinks(tag=netns_tag, cuts=tuple(sorted(Cut(i, *iv) for i, ln in sc.real_links.items() for iv in ln.cut)),
+                     bandwidth_kbit={i: ln.bandwidth_kbit for i, ln in sc.real_links.items()
+                                     if ln.bandwidth_kbit is not None})
+
+
 def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
                       duration: float | None, clock: str = "lockstep", rtf: float = 1.0,
                       through_router: bool = False, netns_tag: str | None = None,
@@ -107,21 +120,9 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
     if overrides:
         src, dst = next(iter(overrides))
         raise ScenarioError(f"{sc.name}: network.links: {src} -> {dst} is not an edge of the graph")
-    real = None
-    if sc.real_links:
-        if netns_tag is None:
-            i = next(iter(sc.real_links))
-            raise ScenarioError(f"{sc.name}: network.links: agent = {i}: a real link (cut, bandwidth_kbit) needs "
-                                "`dnmpc cluster up` (network namespaces)")
-        real = RealLinks(tag=netns_tag, cuts=tuple(sorted(Cut(i, *iv) for i, ln in sc.real_links.items()
-                                                          for iv in ln.cut)),
-                         bandwidth_kbit={i: ln.bandwidth_kbit for i, ln in sc.real_links.items()
-                                         if ln.bandwidth_kbit is not None})
-    elif netns_tag is not None:
-        real = RealLinks(tag=netns_tag)
     return SupervisorConfig(run=run, endpoint=endpoint, out=out, h=PLANT_STEP_S,
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
                             record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf,
-                            through_router=through_router, faults=tuple(sc.faults), real_links=real,
-                            lease_ms=lease_ms, scenario=sc)
+                            through_router=through_router, faults=tuple(sc.faults),
+                            real_links=real_links(sc, netns_tag), lease_ms=lease_ms, scenario=sc)
