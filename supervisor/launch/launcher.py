@@ -201,6 +201,9 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
        clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0,
        placement: Placement | None = None) -> int:
     placement = placement or Placement(free_endpoint())
+    # Started as a background job, SIGINT comes ignored, and the children would inherit that and never
+    # stop on the SIGINT of stop(): a handler of our own is reset to the default in every child.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
     sup_cmd = [*cli, "supervisor", scenario_path, "--run", run, "--out", str(out),
