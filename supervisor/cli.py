@@ -96,6 +96,17 @@ def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JS
         for r in result["runs"]))
 
 
+@bench_app.command("cluster")
+def bench_cluster(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """The triangle in `dnmpc cluster up` against `dnmpc up`: summary, start-up, a 2 s link cut (root)."""
+    from benchmarks import cluster
+    from supervisor.launch.netns import require_root
+
+    require_root("dnmpc bench cluster")
+    result = cluster.run()
+    emit(result, as_json, cluster.describe(result))
+
+
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),
