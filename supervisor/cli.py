@@ -251,27 +251,46 @@ def agent_cmd(
         raise typer.Exit(code)
 
 
+# The options of a fleet run, `dnmpc up` and `dnmpc cluster up` alike.
+RUN_OPTIONS = {
+    "clock": typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
+    "rtf": typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
+    "seed": typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
+    "duration": typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
+    "out": typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+}
+
+
 @app.command("up")
 def up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
-    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
-    seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
-    out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+    clock: ClockMode = RUN_OPTIONS["clock"],
+    rtf: float = RUN_OPTIONS["rtf"],
+    seed: int = RUN_OPTIONS["seed"],
+    duration: float = RUN_OPTIONS["duration"],
+    out: str = RUN_OPTIONS["out"],
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
-    from pathlib import Path
-
     from supervisor.launch.launcher import up
     from supervisor.scenario.fleet_config import real_links
 
+    def launch(sc, seed, folder):
+        real_links(sc, None)  # none without the cluster: refused here, in one line
+        return up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
+                  sc.supervisor_timeout)
+
+    _launch(scenario, seed, out, launch)
+
+
+def _launch(scenario: str, seed: int, out: str, launch) -> None:
+    """A fleet run: the scenario, its seed (-1: the scenario's) and run directory (default
+    runs/<scenario>-<seed>), ``launch(sc, seed, folder)``, then the summary on stdout."""
+    from pathlib import Path
+
     sc = _fleet(scenario)
-    real_links(sc, None)  # none without the cluster: refused here, in one line
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-              sc.supervisor_timeout)
+    code = launch(sc, seed, folder)
     summary = folder / "summary.json"
     if summary.exists():
         print(summary.read_text())
@@ -282,30 +301,21 @@ def up_cmd(
 @cluster_app.command("up")
 def cluster_up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
+    clock: ClockMode = RUN_OPTIONS["clock"],
     router: bool = typer.Option(False, "--router", help="Everyone connects to a Zenoh router in its own namespace."),
-    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
-    seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
-    out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+    rtf: float = RUN_OPTIONS["rtf"],
+    seed: int = RUN_OPTIONS["seed"],
+    duration: float = RUN_OPTIONS["duration"],
+    out: str = RUN_OPTIONS["out"],
 ) -> None:
     """`dnmpc up` over real networking: supervisor, agents (and router) in network namespaces on a bridge;
     the scenario's real links ([[network.links]] agent = I: cut, bandwidth_kbit) are cut and capped."""
-    from pathlib import Path
-
     from supervisor.launch.cluster import cluster_up
     from supervisor.launch.netns import require_root
 
     require_root("dnmpc cluster up")
-    sc = _fleet(scenario)
-    seed = sc.seed if seed < 0 else seed
-    folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    code = cluster_up(scenario, sc, seed, duration, folder, str(clock), rtf, router)
-    summary = folder / "summary.json"
-    if summary.exists():
-        print(summary.read_text())
-    if code:
-        raise typer.Exit(code)
+    _launch(scenario, seed, out, lambda sc, seed, folder: cluster_up(scenario, sc, seed, duration, folder,
+                                                                     str(clock), rtf, router))
 
 
 @app.command("router")
