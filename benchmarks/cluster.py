@@ -34,14 +34,15 @@ def _run(cmd: list[str], out: Path, stop_when_ready: bool = False) -> tuple[floa
     t0 = time.perf_counter()
     p = subprocess.Popen([sys.executable, "-m", "supervisor.cli", *cmd, "--seed", str(SEED), "--out", str(out)],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    ready = None
+    ready, tail = None, []
     for line in p.stderr:
+        tail = [*tail[-4:], line.rstrip()]
         if ready is None and "agents ready" in line:
             ready = time.perf_counter() - t0
             if stop_when_ready:
                 p.send_signal(signal.SIGINT)  # Ctrl-C: both launchers stop every process
     if p.wait() != 0 and not stop_when_ready:
-        raise RuntimeError(f"bench cluster: {' '.join(cmd)} failed with code {p.returncode}")
+        raise RuntimeError(f"bench cluster: {' '.join(cmd)} failed with code {p.returncode}: {' | '.join(tail)}")
     if ready is None:
         raise RuntimeError(f"bench cluster: {' '.join(cmd)} never got its agents ready")
     return ready, None if stop_when_ready else json.loads((out / "summary.json").read_text())
