@@ -16,6 +16,7 @@ from pathlib import Path
 
 from supervisor.launch.launcher import Placement, up
 from supervisor.launch.netns import Cluster
+from supervisor.reports.summary import write_atomic
 from supervisor.runtime.network.real_links import agent_label
 
 PORT = 7447  # every member has its own address: one well-known port suffices
@@ -63,4 +64,4 @@ def _describe(out: Path, net: Cluster, router: bool) -> None:
     summary["cluster"] = {"router": router, "lease_ms": LEASE_MS,
                           "members": {m.label: {"netns": m.netns, "address": m.address}
                                       for m in net.members.values()}}
-    path.write_text(json.dumps(summary, indent=1) + "\n")
+    write_atomic(path, summary)
