@@ -32,6 +32,8 @@ bench: $(STAMP)
 	cp runs/bench-v5-lockstep/summary.json benchmarks/results/run_v5_lockstep.json
 	.venv/bin/dnmpc up scenarios/triangle.toml --clock wall --seed 1 --out runs/bench-triangle-wall
 	cp runs/bench-triangle-wall/summary.json benchmarks/results/run_triangle_wall.json
+	if [ "$$(id -u)" = 0 ]; then .venv/bin/dnmpc bench cluster --json > benchmarks/results/cluster.json; \
+	else echo "bench cluster skipped: needs root (network namespaces)"; fi
 
 clean:
 	rm -rf .venv build *.egg-info

@@ -25,6 +25,7 @@ T = 0.1  # the triangle's sampling time
 FAST = ('codec = "nn:8"', 'codec = "cheb:8"')
 CUT = ("[uncertainty]", "[[network.links]]\nagent = 3\ncut = [[1.0, 3.0]]\n\n[uncertainty]")
 
+pytestmark = pytest.mark.integration
 needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
 
 
