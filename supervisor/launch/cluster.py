@@ -10,13 +10,12 @@ the next cluster run.
 
 from __future__ import annotations
 
-import json
 import signal
 from pathlib import Path
 
 from supervisor.launch.launcher import Placement, up
 from supervisor.launch.netns import Cluster
-from supervisor.reports.summary import write_atomic
+from supervisor.reports.summary_schema import ClusterInfo, ClusterMember, read_summary
 from supervisor.runtime.network.real_links import agent_label
 
 PORT = 7447  # every member has its own address: one well-known port suffices
@@ -60,8 +59,6 @@ def _describe(out: Path, net: Cluster, router: bool) -> None:
     path = out / "summary.json"
     if not path.exists():
         return
-    summary = json.loads(path.read_text())
-    summary["cluster"] = {"router": router, "lease_ms": LEASE_MS,
-                          "members": {m.label: {"netns": m.netns, "address": m.address}
-                                      for m in net.members.values()}}
-    write_atomic(path, summary)
+    info = ClusterInfo(router=router, lease_ms=LEASE_MS, members={
+        m.label: ClusterMember(netns=m.netns, address=m.address) for m in net.members.values()})
+    read_summary(path).model_copy(update={"cluster": info}).write(path)

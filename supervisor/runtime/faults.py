@@ -3,7 +3,21 @@ and the record of every fault for the summary (a restarted agent's rejoin time a
 
 from __future__ import annotations
 
+import logging
+import os
+import signal
+import time
+from collections.abc import Callable
+
+from bus import events
+from supervisor.runtime.liveliness import Liveliness
+from supervisor.runtime.network.real_links import CutLog
 from supervisor.runtime.recorder import Recorder
+
+log = logging.getLogger("dnmpc.supervisor")
+
+READY_TIMEOUT_S = 60.0  # for agents to come up: at the start and after a restart
+FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 
 def schedule(faults: tuple, cuts: tuple = ()) -> list[tuple[float, str, object]]:
@@ -17,9 +31,13 @@ def schedule(faults: tuple, cuts: tuple = ()) -> list[tuple[float, str, object]]
 
 
 class Faults:
-    def __init__(self, faults: tuple, rec: Recorder, cuts: tuple = ()):
-        self.rec = rec
-        self.pending = schedule(faults, cuts)
+    """``down(i, record)`` and ``up(i, t, action)`` are the supervisor's: what it does to a vehicle
+    whose agent goes down or comes back. ``cuts``: a cluster run's real link cuts (decisions D-C1)."""
+
+    def __init__(self, faults: tuple, rec: Recorder, live: Liveliness, wall: bool,
+                 down: Callable[[int, dict], None], up: Callable[[int, float, str], None], cuts: CutLog):
+        self.rec, self.live, self.wall, self._down, self._up, self.cuts = rec, live, wall, down, up, cuts
+        self.pending = schedule(faults, cuts.links.cuts if cuts.links else ())
         self.down: set[int] = set()
         self.log: list[dict] = []
         self.rejoining: dict[int, dict] = {}  # restarted agents until their first control: their record
@@ -40,17 +58,87 @@ class Faults:
         self.rejoining.pop(i, None)
         self.note(record)
 
-    def bring_up(self, i: int, t: float, action: str) -> dict:
+    def bring_up(self, i: int, t: float, action: str) -> None:
         self.down.discard(i)
         self.restarting.discard(i)
+        cut = self.cuts.back(i, t)  # its session reconnected after a cut?
+        action = "link_restored" if cut is not None else action
         record = {"t": t, "action": action, "id": i, "rejoin_s": None}  # rejoin_s: at its first control
+        if cut is not None:
+            cut["_fault"] = record
         self.rejoining[i] = record
         self.log.append(record)
         self.rec.event("fault", t=t, action=action, id=i)
-        return record
 
     def answered(self, i: int, t: float) -> None:
         """Agent i's control at t: a restarted agent's first one is its rejoining."""
         record = self.rejoining.pop(i, None)
         if record is not None:
             record["rejoin_s"] = t - record["t"]
+
+    def act(self, t: float, ids: list[int]) -> float:
+        """The faults due by t, then the liveliness of every agent; the wall seconds stalled."""
+        stalled = sum(self._apply(kind, f, t) for kind, f in self.due(t))
+        present = self.live.watch()
+        for i in sorted((set(ids) - present) - self.down):  # gone without a schedule: down until back
+            self.lost(i, t)
+        for i in sorted((self.down & present) - self.cuts.held()):
+            # back: restarted (wall clock), reconnected after its link's return, or by its container's policy
+            self._up(i, t, "restart_agent" if i in self.restarting else "agent_back")
+        return stalled
+
+    def lost(self, i: int, t: float) -> None:
+        if (cut := self.cuts.noticed(i, t)) is not None:
+            log.warning("supervisor: agent %d unreachable (link cut) at t %.2f s, %.2f s after the cut",
+                        i, t, cut["detect_wall_s"])
+            self._down(i, {"t": t, "action": "link_cut", "id": i})
+            return
+        log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
+        self._down(i, {"t": t, "action": "agent_lost", "id": i})
+
+    def _cut(self, c, t: float) -> None:
+        """Bring agent c.id's interface down. Lockstep: simulated time waits until the network notices
+        (the agent's liveliness goes when the Zenoh lease runs out), then the agent is down, as a
+        killed one is; wall clock: it goes down when liveliness says so (decisions D-C1)."""
+        log.warning("supervisor: fault: link of agent %d cut at t %.2f s", c.id, t)
+        self.cuts.cut(c)
+        if not self.wall:
+            self.live.wait({c.id}, False, FAULT_TIMEOUT_S, f"link cut of agent {c.id}")
+            self.lost(c.id, t)
+
+    def _restore(self, c, t: float) -> None:
+        """Bring the interface up again. Lockstep: simulated time waits until the agent's session has
+        reconnected (its liveliness is back); wall clock: it is up when it is."""
+        log.warning("supervisor: fault: link of agent %d restored at t %.2f s", c.id, t)
+        if self.cuts.restore(c) and not self.wall:
+            self.live.wait({c.id}, True, READY_TIMEOUT_S, f"link restore of agent {c.id}")
+            self._up(c.id, t, "link_restored")
+
+    def _apply(self, kind: str, f, t: float) -> float:
+        if kind in ("cut", "restore"):
+            (self._cut if kind == "cut" else self._restore)(f, t)
+            return 0.0
+        if kind in ("kill", "restart"):  # `dnmpc up` does it; in lockstep we wait until its token says so
+            log.info("supervisor: fault: %s agent %d at t %.2f s", kind, f.id, t)
+            events.emit(events.FaultRequest(action=kind, id=f.id, t=t))
+            if kind == "kill":
+                if not self.wall:
+                    self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
+                self._down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
+                return 0.0
+            self.restarting.add(f.id)
+            if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
+                self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
+                self._up(f.id, t, "restart_agent")
+            return 0.0
+        if kind == "stall_supervisor":
+            log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
+            self.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
+            time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
+            return f.seconds
+        log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
+        self.rec.event("fault", t=t, action="kill_supervisor")
+        self.rec.close()  # the log up to here survives
+        events.emit(events.SupervisorKill(t=t))
+        os.kill(os.getpid(), signal.SIGKILL)
+        return 0.0  # not reached

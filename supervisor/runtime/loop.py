@@ -20,25 +20,22 @@ from __future__ import annotations
 import logging
 import math
 import os
-import signal
 import time
 
 from bus import events
 from bus.keys import RunKeys
 from bus.messages import (
-    SUPERVISOR_LOST,
     Beacon,
     Measurement,
-    MessageError,
-    decode_control,
     encode_beacon,
     encode_measurement,
 )
-from bus.session import Inbox, connector, listener, open_session, publisher
+from bus.session import connector, listener, open_session
+from bus.transport import Inbox, Transport, ZenohTransport
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.config import SupervisorConfig
-from supervisor.runtime.counters import Counters, spread
-from supervisor.runtime.faults import Faults
+from supervisor.runtime.controls import Controls, spread
+from supervisor.runtime.faults import READY_TIMEOUT_S, Faults
 from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.network.emulator import Emulator
 from supervisor.runtime.network.real_links import CutLog
@@ -47,17 +44,15 @@ from supervisor.runtime.recorder import Recorder
 
 log = logging.getLogger("dnmpc.supervisor")
 
-READY_TIMEOUT_S = 60.0
 ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
-FAULT_TIMEOUT_S = 20.0  # lockstep: for `dnmpc up` to carry out a scheduled kill
 
 
 class Supervisor:
     """One run: the clock and the transport around the plants, the emulator and the faults."""
 
-    def __init__(self, cfg: SupervisorConfig, session):
+    def __init__(self, cfg: SupervisorConfig, transport: Transport):
         self.cfg = cfg
         self.keys = keys = RunKeys(cfg.run)
         self.ids = [p.id for p in cfg.plants]
@@ -65,18 +60,17 @@ class Supervisor:
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
         self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec)
-        self.faults = Faults(cfg.faults, self.rec, cfg.real_links.cuts if cfg.real_links else ())
-        self.cuts = CutLog(cfg.real_links)
-        self.counters = Counters()
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
-        self.inbox = Inbox(session, keys.plans(), keys.controls())
-        self.measure = {i: publisher(session, keys.measure(i)) for i in self.ids}
-        self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
-        self.beacon = publisher(session, keys.clock())
-        self.live = Liveliness(session, keys)
-        self.token = session.liveliness().declare_token(keys.alive("supervisor"))  # agents watch it
-        self.awaiting: dict[int, int] = {}  # wall: agent -> step of its measurement not yet answered
+        self.inbox = Inbox(transport, keys.plans(), keys.controls())
+        self.measure = {i: transport.publisher(keys.measure(i)) for i in self.ids}
+        self.deliver = {i: transport.publisher(keys.deliver(i)) for i in self.ids}
+        self.beacon = transport.publisher(keys.clock())
+        self.live = Liveliness(transport, keys)
+        self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up,
+                             CutLog(cfg.real_links, self.net.stats))
+        self.controls = Controls(cfg, self.plants, self.faults, self.rec)
+        self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
@@ -85,114 +79,23 @@ class Supervisor:
     def _take_down(self, i: int, record: dict) -> None:
         self.plants.u[i] = self.plants.safe(i)
         self.announced[i] = 0
-        self.awaiting.pop(i, None)
+        self.controls.awaiting.pop(i, None)
         self.faults.take_down(i, record)
 
     def _bring_up(self, i: int, t: float, action: str) -> None:
         self.announced[i] = 0  # it takes only what is delivered from now on
-        cut = self.cuts.back(i, t, self.net.stats["lost_down"])  # its session reconnected after a cut?
-        record = self.faults.bring_up(i, t, "link_restored" if cut is not None else action)
-        if cut is not None:
-            cut["_fault"] = record  # rejoin_s: at its first control
-
-    def _lost(self, i: int, t: float) -> None:
-        if (cut := self.cuts.noticed(i, t, self.net.stats["lost_down"])) is not None:
-            log.warning("supervisor: agent %d unreachable (link cut) at t %.2f s, %.2f s after the cut",
-                        i, t, cut["detect_wall_s"])
-            self._take_down(i, {"t": t, "action": "link_cut", "id": i})
-            return
-        log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
-        self._take_down(i, {"t": t, "action": "agent_lost", "id": i})
-
-    def _cut(self, c, t: float) -> None:
-        """Bring agent c.id's interface down. Lockstep: simulated time waits until the network notices
-        (the agent's liveliness goes when the Zenoh lease runs out), then the agent is down, as a
-        killed one is; wall clock: it goes down when liveliness says so (decisions D-C1)."""
-        log.warning("supervisor: fault: link of agent %d cut at t %.2f s", c.id, t)
-        self.cuts.cut(c)
-        if not self.wall:
-            self.live.wait({c.id}, False, FAULT_TIMEOUT_S, f"link cut of agent {c.id}")
-            self._lost(c.id, t)
-
-    def _restore(self, c, t: float) -> None:
-        """Bring the interface up again. Lockstep: simulated time waits until the agent's session has
-        reconnected (its liveliness is back); wall clock: it is up when it is."""
-        log.warning("supervisor: fault: link of agent %d restored at t %.2f s", c.id, t)
-        if self.cuts.restore(c) and not self.wall:
-            self.live.wait({c.id}, True, READY_TIMEOUT_S, f"link restore of agent {c.id}")
-            self._bring_up(c.id, t, "link_restored")
-
-    def _apply_fault(self, kind: str, f, t: float) -> None:
-        if kind == "cut":
-            self._cut(f, t)
-        elif kind == "restore":
-            self._restore(f, t)
-        elif kind in ("kill", "restart"):  # `dnmpc up` does it; in lockstep we wait until its token says so
-            log.info("supervisor: fault: %s agent %d at t %.2f s", kind, f.id, t)
-            events.emit(events.FaultRequest(action=kind, id=f.id, t=t))
-            if kind == "kill":
-                if not self.wall:
-                    self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
-                self._take_down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
-                return
-            self.faults.restarting.add(f.id)
-            if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
-                self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
-                self._bring_up(f.id, t, "restart_agent")
-        elif kind == "stall_supervisor":
-            log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
-            self.faults.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
-            time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
-            self.run0 += f.seconds  # wall clock: the world paused with it, the agents' clocks too
-            self.epoch += f.seconds
-        else:
-            log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)
-            self.rec.event("fault", t=t, action="kill_supervisor")
-            self.rec.close()  # the log up to here survives
-            events.emit(events.SupervisorKill(t=t))
-            os.kill(os.getpid(), signal.SIGKILL)
-
-    def _faults_and_liveliness(self, t: float) -> None:
-        for kind, f in self.faults.due(t):
-            self._apply_fault(kind, f, t)
-        present, down = self.live.watch(), self.faults.down
-        for i in sorted((set(self.ids) - present) - down):  # gone without a schedule: down until back
-            self._lost(i, t)
-        for i in sorted((down & present) - self.cuts.held()):
-            # back: restarted (wall clock), reconnected after its link's return, or by its container's policy
-            self._bring_up(i, t, "restart_agent" if i in self.faults.restarting else "agent_back")
+        self.faults.bring_up(i, t, action)
 
     # -- messages ----------------------------------------------------------------------------------
 
     def _handle(self, item, t: float, n: int) -> tuple[str, int]:
         """A plan (carried along the graph) or a control (applied now); returns what it was."""
         key, data = item
-        sender = self.keys.parse_id(key)
-        if "/plan/" in key:
+        kind, sender = self.keys.classify(key)
+        if kind == "plan":
             self.net.carry(sender, data, t)
             return "plan", sender
-        try:
-            c = decode_control(data)
-        except MessageError as exc:
-            self.net.stats["rejected"] += 1
-            log.warning("supervisor: control of agent %d rejected: %s", sender, exc)
-            return "bad", sender
-        if sender in self.faults.down:  # the last word of a killed process: its vehicle stays without thrust
-            return "late", sender
-        self.plants.apply(sender, c.u)
-        if c.source == SUPERVISOR_LOST:  # unasked: the agent's safe stop on our silence; not an answer
-            self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=0.0, cost=None,
-                           late=False)
-            return "unasked", sender
-        self.faults.answered(sender, t)
-        if self.awaiting.get(sender) == c.step:
-            del self.awaiting[sender]
-        ps, h = self.cfg.plants[self.ids.index(sender)], self.cfg.h
-        late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
-        self.counters.answer(c, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
-        self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
-        return "control", sender
+        return self.controls.handle(sender, data, t, n), sender
 
     def _ask(self, due: list[int], t: float, n: int) -> None:
         """Measurements to the agents due; in lockstep, wait until each has sent its plan and control."""
@@ -202,10 +105,9 @@ class Supervisor:
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
-            self.cuts.unreached(i)
-        if self.wall:  # an instant whose predecessor is still unanswered is a miss: every one of a stall
-            self.counters.deadline_misses += sum(i in self.awaiting for i in due)
-            self.awaiting.update({i: n for i in due})
+            self.faults.cuts.unreached(i)
+        if self.wall:
+            self.controls.asked(due, n)
             return
         waiting = {("plan", i) for i in due} | {("control", i) for i in due}
         asked = time.monotonic()
@@ -215,7 +117,7 @@ class Supervisor:
                 waiting.discard(self._handle(item, t, n))
                 continue
             for i in sorted({i for _, i in waiting} - self.live.watch()):  # died while solving
-                self._lost(i, t)
+                self.faults.lost(i, t)
                 waiting -= {("plan", i), ("control", i)}
             if waiting and time.monotonic() - asked > ANSWER_TIMEOUT_S:
                 raise RuntimeError(f"supervisor: no answer from agents {sorted({i for _, i in waiting})} "
@@ -243,11 +145,13 @@ class Supervisor:
                                                      epoch=self.epoch, rtf=cfg.rtf)))
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
-        self._faults_and_liveliness(t)
+        stalled = self.faults.act(t, self.ids)
+        self.run0 += stalled  # wall clock: the world paused with the supervisor, the agents' clocks too
+        self.epoch += stalled
         for dst, data in self.net.release(t, self.faults.down):
             self.deliver[dst].put(data)
             self.announced[dst] += 1
-            self.cuts.unreached(dst)
+            self.faults.cuts.unreached(dst)
         due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
         for i in due:
             self.next_k[i] += 1
@@ -275,6 +179,7 @@ class Supervisor:
             self.measure[i].put(encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
+        self.live.close()
         self.token.undeclare()
         self.rec.event("stop", t=t_end)
         self.rec.close()
@@ -285,8 +190,9 @@ class Supervisor:
         return {
             "sim_time_s": sim_s, "wall_time_s": wall_s, "min_separation": p.min_sep, "r_min": self.cfg.r_min,
             "collisions": int(p.collisions), "constraint_violations": int(p.violations),
-            "packets": self.net.stats, "delay_s": spread(d), **self.counters.core(), "faults": self.faults.log,
-            **({"network_real": real} if (real := self.cuts.summary()) is not None else {}),
+            "packets": {**self.net.stats, "rejected": self.net.stats["rejected"] + self.controls.rejected},
+            "delay_s": spread(d), **self.controls.core(), "faults": self.faults.log,
+            "network_real": self.faults.cuts.summary(),
         }
 
 
@@ -294,11 +200,11 @@ def main(cfg: SupervisorConfig) -> int:
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
     session_cfg = (connector if cfg.through_router else listener)(cfg.endpoint, cfg.lease_ms)
     with open_session(session_cfg) as session:
-        core = Supervisor(cfg, session).run()
+        core = Supervisor(cfg, ZenohTransport(session)).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
-             s["scenario"], s["sim_time_s"], s["wall_time_s"], s["min_separation"], s["r_min"], s["collisions"],
-             s["packets"])
+             s.scenario, s.sim_time_s, s.wall_time_s, s.min_separation, s.r_min, s.collisions,
+             s.packets.model_dump())
     events.emit(events.Summary(path=str(cfg.out / "summary.json"), complete=True))
     return 0

@@ -42,8 +42,8 @@ class CutLog:
     with the Zenoh lease), what it sent into the cut unawares, when the agent's session was back after
     the link's return, and the deliveries dropped while it was down."""
 
-    def __init__(self, links: RealLinks | None):
-        self.links = links
+    def __init__(self, links: RealLinks | None, stats: dict):
+        self.links, self.stats = links, stats  # stats: the emulator's counters (lost_down)
         self.cuts: list[dict] = []
         self.open: dict[int, dict] = {}  # agent -> its cut, until it is back
 
@@ -55,13 +55,13 @@ class CutLog:
         self.cuts.append(record)
         self.open[c.id] = record
 
-    def noticed(self, i: int, t: float, lost_down: int) -> dict | None:
+    def noticed(self, i: int, t: float) -> dict | None:
         """Agent i's liveliness went at t: its cut's record if that is why, else None."""
         record = self.open.get(i)
         if record is None or record["lost_t"] is not None:
             return None
         record["lost_t"], record["detect_wall_s"] = t, time.monotonic() - record["_wall"]
-        record["_lost_down"] = lost_down
+        record["_lost_down"] = self.stats["lost_down"]
         return record
 
     def restore(self, c: Cut) -> bool:
@@ -78,13 +78,13 @@ class CutLog:
         """Agents lost to a cut whose link is still down: not back, whatever liveliness says."""
         return {i for i, r in self.open.items() if "_restored" not in r}
 
-    def back(self, i: int, t: float, lost_down: int) -> dict | None:
+    def back(self, i: int, t: float) -> dict | None:
         """Agent i's session is back at t: its cut's record (rejoin_s to fill in), else None."""
         record = self.open.pop(i, None)
         if record is None:
             return None
         record["back_t"], record["rejoin_wall_s"] = t, time.monotonic() - record["_wall"]
-        record["lost_down"] = lost_down - record["_lost_down"]
+        record["lost_down"] = self.stats["lost_down"] - record["_lost_down"]
         return record
 
     def unreached(self, i: int) -> None:
