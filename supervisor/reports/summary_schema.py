@@ -89,6 +89,9 @@ class ClusterInfo(_Part):
     members: dict[str, ClusterMember]
 
 
+CLUSTER_ONLY = ("network_real", "cluster")
+
+
 class _Written(_Part):
     @field_serializer("processes", check_fields=False)
     def _processes(self, processes: list[Process]) -> list[dict]:
@@ -97,7 +100,11 @@ class _Written(_Part):
     def write(self, path: Path) -> None:
         """Whole or not at all (a temp file renamed): a reader or a kill never sees half a summary."""
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.model_dump(), indent=1) + "\n")
+        data = self.model_dump()
+        for key in CLUSTER_ONLY:  # absent, not null, outside a cluster run
+            if data.get(key, 0) is None:
+                del data[key]
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
         os.replace(tmp, path)
 
 

@@ -8,8 +8,9 @@ import sys
 
 import pytest
 
+from supervisor.scenario.files import load_any
 from supervisor.scenario.fleet_config import supervisor_config
-from supervisor.scenario.schema import ScenarioError, load_any
+from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
 
