@@ -198,6 +198,7 @@ class Supervisor:
 
 def main(cfg: SupervisorConfig) -> int:
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code."""
+    (cfg.out / "summary.json").unlink(missing_ok=True)  # a run directory used before: never its old summary
     session_cfg = (connector if cfg.through_router else listener)(cfg.endpoint, cfg.lease_ms)
     with open_session(session_cfg) as session:
         core = Supervisor(cfg, ZenohTransport(session)).run()
