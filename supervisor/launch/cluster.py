@@ -15,7 +15,7 @@ from pathlib import Path
 
 from supervisor.launch.launcher import Placement, up
 from supervisor.launch.netns import Cluster
-from supervisor.reports.summary_schema import ClusterInfo, ClusterMember, read_summary
+from supervisor.reports.summary_schema import Cap, ClusterInfo, ClusterMember, read_summary
 from supervisor.runtime.network.real_links import agent_label
 
 PORT = 7447  # every member has its own address: one well-known port suffices
@@ -48,17 +48,19 @@ def cluster_up(scenario_path: str, sc, seed: int, duration: float | None, out: P
                                   options=("--lease-ms", str(LEASE_MS)), supervisor_options=("--netns-tag", net.tag))
             code = up(scenario_path, list(agents), sc.name, seed, duration, out, clock, rtf, sc.supervisor_timeout,
                       placement)
-            _describe(out, net, router)
+            caps = {agent_label(i): Cap(kbit=ln.bandwidth_kbit, **net.tbf_counts(agent_label(i)))
+                    for i, ln in sc.real_links.items() if ln.bandwidth_kbit is not None}
+            _describe(out, net, router, caps)
             return code
     finally:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _describe(out: Path, net: Cluster, router: bool) -> None:
-    """The cluster in the summary: each member's namespace and address."""
+def _describe(out: Path, net: Cluster, router: bool, caps: dict[str, Cap]) -> None:
+    """The cluster in the summary: each member's namespace and address, what tbf did on capped links."""
     path = out / "summary.json"
     if not path.exists():
         return
-    info = ClusterInfo(router=router, lease_ms=LEASE_MS, members={
+    info = ClusterInfo(router=router, lease_ms=LEASE_MS, caps=caps, members={
         m.label: ClusterMember(netns=m.netns, address=m.address) for m in net.members.values()})
     read_summary(path).model_copy(update={"cluster": info}).write(path)

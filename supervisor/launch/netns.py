@@ -17,6 +17,7 @@ SIGTERM go through :meth:`Cluster.close`.
 from __future__ import annotations
 
 import ipaddress
+import json
 import os
 import re
 import signal
@@ -178,6 +179,16 @@ class Cluster:
         for ns, dev in ((m.netns, IFNAME), (self.hub, m.port)):
             _run("tc", "-n", ns, "qdisc", "replace", "dev", dev, "root", "tbf", "rate", f"{kbit}kbit",
                  "burst", str(burst), "latency", f"{TBF_LATENCY_MS}ms")
+
+    def tbf_counts(self, label: str) -> dict[str, dict[str, int]]:
+        """What tbf passed and dropped on the member's link: ``egress`` from it, ``ingress`` to it
+        (the bridge port's egress); bytes, packets, drops, overlimits (queued for want of tokens)."""
+        m = self.members[label]
+        out = {}
+        for way, ns, dev in (("egress", m.netns, IFNAME), ("ingress", self.hub, m.port)):
+            q = json.loads(_run("tc", "-n", ns, "-s", "-j", "qdisc", "show", "dev", dev))[0]
+            out[way] = {k: int(q[k]) for k in ("bytes", "packets", "drops", "overlimits")}
+        return out
 
     def close(self) -> None:
         """Remove every namespace of this cluster (members first, then the hub) and what runs in them."""

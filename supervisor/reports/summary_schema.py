@@ -82,11 +82,26 @@ class ClusterMember(_Part):
     address: str
 
 
+class TbfCounts(_Part):
+    bytes: int
+    packets: int
+    drops: int
+    overlimits: int  # packets that waited for tokens
+
+
+class Cap(_Part):
+    """An agent's link under tbf, and what tbf did on it over the run."""
+    kbit: float
+    egress: TbfCounts  # from the agent
+    ingress: TbfCounts  # to the agent
+
+
 class ClusterInfo(_Part):
     """`dnmpc cluster up`: each process's network namespace and address on the bridge."""
     router: bool
     lease_ms: int
     members: dict[str, ClusterMember]
+    caps: dict[str, Cap] = {}  # member label -> its bandwidth_kbit cap and counts
 
 
 CLUSTER_ONLY = ("network_real", "cluster")

@@ -23,7 +23,8 @@ RUN_TIMEOUT_S = 120
 T = 0.1  # the triangle's sampling time
 # cheb:8 instead of nn:8: the agents start without torch (2.8 s each), what the test is about stays.
 FAST = ('codec = "nn:8"', 'codec = "cheb:8"')
-CUT = ("[uncertainty]", "[[network.links]]\nagent = 3\ncut = [[1.0, 3.0]]\n\n[uncertainty]")
+# a cap far above what the agent sends (about 50 kbit/s): tbf counts its traffic and changes nothing
+CUT = ("[uncertainty]", "[[network.links]]\nagent = 3\ncut = [[1.0, 3.0]]\nbandwidth_kbit = 2000\n\n[uncertainty]")
 
 pytestmark = pytest.mark.integration
 needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root")
@@ -64,6 +65,9 @@ def test_a_cut_link_takes_agent_3_down_and_it_rejoins(tmp_path):
     # each process had its own address on the bridge, the agents connected to the supervisor's
     addresses = [m["address"] for m in s["cluster"]["members"].values()]
     assert len(set(addresses)) == 4
+    cap = s["cluster"]["caps"]["agent-3"]  # its plans and controls went out through tbf, the rest came in
+    assert cap["kbit"] == 2000 and cap["egress"]["packets"] > 0 and cap["ingress"]["packets"] > 0
+    assert s["network_real"]["bandwidth_kbit"] == {"3": 2000}
     real = s["network_real"]
     assert real["n_cuts"] == 1 and real["reconnections"] == 1  # counted
     cut = real["cuts"][0]

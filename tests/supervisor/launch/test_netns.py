@@ -73,6 +73,9 @@ def test_tbf_caps_the_rate():
         rate = measured["bytes"] * 8 / 1000 / measured["seconds"]
         print(f"tbf at {kbit} kbit/s: {rate:.0f} kbit/s measured")
         assert RATE_TOLERANCE[0] * kbit < rate < RATE_TOLERANCE[1] * kbit, rate
+        counts = c.tbf_counts("a")  # the payload passed a's egress, with its headers; the acks came back
+        assert counts["egress"]["bytes"] > measured["bytes"] and counts["egress"]["overlimits"] > 0
+        assert 0 < counts["ingress"]["bytes"] < counts["egress"]["bytes"]
 
 
 def test_close_kills_what_still_runs_inside():
