@@ -88,15 +88,34 @@ def test_close_kills_what_still_runs_inside():
 
 
 def test_sweep_removes_what_a_killed_creator_left():
-    code = ("import os, signal; from supervisor.launch.netns import Cluster; c = Cluster(); c.open(); "
-            "c.add('a'); print(c.tag, flush=True); os.kill(os.getpid(), signal.SIGKILL)")
+    """A launcher SIGKILLed with a process still running in its namespace: the next sweep kills the
+    orphan and removes the namespaces."""
+    code = ("import os, signal, subprocess; from supervisor.launch.netns import Cluster; c = Cluster(); c.open(); "
+            "a = c.add('a'); s = subprocess.Popen([*a.prefix(), 'sleep', '60'], stdout=subprocess.DEVNULL, "
+            "stderr=subprocess.DEVNULL); "
+            "print(c.tag, s.pid, flush=True); os.kill(os.getpid(), signal.SIGKILL)")
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=20)
-    tag = p.stdout.strip()
-    assert p.returncode == -signal.SIGKILL and tag
+    tag, orphan = p.stdout.split()
+    assert p.returncode == -signal.SIGKILL
     left = [n for n in namespaces() if n.startswith(tag + "-")]
     assert len(left) == 2  # hub and a
+    assert _running(int(orphan))
     assert set(left) <= set(sweep())
     assert not [n for n in namespaces() if n.startswith(tag + "-")]
+    for _ in range(50):
+        if not _running(int(orphan)):
+            break
+        time.sleep(0.02)
+    assert not _running(int(orphan))
+
+
+def _running(pid: int) -> bool:
+    """Alive and not a zombie (an orphan's reaper may be slow to reap, or not reap at all)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_a_live_run_is_not_swept():
