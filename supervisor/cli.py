@@ -7,94 +7,24 @@ non-zero exit code; `--json` prints exactly one JSON object on stdout.
 
 from __future__ import annotations
 
-import json
 import sys
-from enum import StrEnum
 
 import typer
 import zenoh
 from typer._click.exceptions import NoArgsIsHelpError  # typer vendors click; no public alias
 from typer.exceptions import TyperException
 
+from benchmarks.cli import bench_app, emit
+from supervisor.launch.commands import RUN_OPTIONS, ClockMode, cluster_app, launch_fleet
+
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
                   help="Robust distributed NMPC of vehicle fleets over Zenoh.")
-bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks; results as JSON with --json.")
 app.add_typer(bench_app, name="bench")
-cluster_app = typer.Typer(no_args_is_help=True, help="A local cluster: every process in its own network namespace "
-                          "(needs root).")
 app.add_typer(cluster_app, name="cluster")
-
-
-class ClockMode(StrEnum):
-    lockstep = "lockstep"
-    wall = "wall"
 
 
 class ExitError(Exception):
     """A user-facing failure: printed as one line, exit code 1."""
-
-
-def emit(result: dict, as_json: bool, text: str) -> None:
-    if as_json:
-        sys.stdout.write(json.dumps(result) + "\n")
-    else:
-        print(text)
-
-
-@bench_app.command("codecs")
-def bench_codecs(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    plans: int = typer.Option(100, min=1, help="Plans per horizon."),
-) -> None:
-    """Size, accuracy and speed of every trajectory codec (n = 6, np = 20 and 40)."""
-    from benchmarks import codecs
-
-    result = codecs.run(count=plans)
-    emit(result, as_json, codecs.table(result))
-
-
-@bench_app.command("bus")
-def bench_bus(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    round_trips: int = typer.Option(2000, min=10, help="Timed round trips after the warm-up."),
-) -> None:
-    """Round trip of packets between two OS processes over Zenoh on loopback."""
-    from benchmarks import bus
-
-    result = bus.run(round_trips)
-    emit(result, as_json, bus.table(result))
-
-
-@bench_app.command("solver")
-def bench_solver(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    steps: int = typer.Option(200, min=10, help="Closed-loop steps per horizon."),
-) -> None:
-    """OCP solve time of an AUV agent with two neighbours on crossing courses, against IPOPT."""
-    from benchmarks import solver
-
-    result = solver.run(steps=steps)
-    emit(result, as_json, solver.table(result))
-
-
-@bench_app.command("agent")
-def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
-    """Agent process start-to-first-solve time and peak memory, per codec."""
-    from benchmarks import agent
-
-    result = agent.run()
-    emit(result, as_json, agent.table(result))
-
-
-@bench_app.command("cluster")
-def bench_cluster(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
-    """The triangle in `dnmpc cluster up` against `dnmpc up`: summary, start-up, a 2 s link cut (root)."""
-    from benchmarks import cluster
-    from supervisor.launch.netns import require_root
-
-    require_root("dnmpc bench cluster")
-    result = cluster.run()
-    emit(result, as_json, cluster.describe(result))
 
 
 @app.command("design")
@@ -226,16 +156,6 @@ def agent_cmd(
     os._exit(code)
 
 
-# The options of a fleet run, `dnmpc up` and `dnmpc cluster up` alike.
-RUN_OPTIONS = {
-    "clock": typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    "rtf": typer.Option(1.0, "--rtf", min=0.01, help="wall: simulated seconds per wall second."),
-    "seed": typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
-    "duration": typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
-    "out": typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
-}
-
-
 @app.command("up")
 def up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
@@ -254,56 +174,7 @@ def up_cmd(
         return up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
                   sc.supervisor_timeout)
 
-    _launch(scenario, seed, out, launch)
-
-
-def _launch(scenario: str, seed: int, out: str, launch) -> None:
-    """A fleet run: the scenario, its seed (-1: the scenario's) and run directory (default
-    runs/<scenario>-<seed>), ``launch(sc, seed, folder)``, then the summary on stdout."""
-    from pathlib import Path
-
-    sc = _fleet(scenario)
-    seed = sc.seed if seed < 0 else seed
-    folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    code = launch(sc, seed, folder)
-    summary = folder / "summary.json"
-    if summary.exists():
-        print(summary.read_text())
-    if code:
-        raise typer.Exit(code)
-
-
-@cluster_app.command("up")
-def cluster_up_cmd(
-    scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
-    clock: ClockMode = RUN_OPTIONS["clock"],
-    router: bool = typer.Option(False, "--router", help="Everyone connects to a Zenoh router in its own namespace."),
-    rtf: float = RUN_OPTIONS["rtf"],
-    seed: int = RUN_OPTIONS["seed"],
-    duration: float = RUN_OPTIONS["duration"],
-    out: str = RUN_OPTIONS["out"],
-) -> None:
-    """`dnmpc up` over real networking: supervisor, agents (and router) in network namespaces on a bridge;
-    the scenario's real links ([[network.links]] agent = I: cut, bandwidth_kbit) are cut and capped."""
-    from supervisor.launch.cluster import cluster_up
-    from supervisor.launch.netns import require_root
-
-    require_root("dnmpc cluster up")
-    _launch(scenario, seed, out, lambda sc, seed, folder: cluster_up(scenario, sc, seed, duration, folder,
-                                                                     str(clock), rtf, router))
-
-
-@app.command("router")
-def router_cmd(
-    listen: str = typer.Option(..., "--listen", help="Zenoh endpoint to listen on."),
-    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
-) -> None:
-    """A Zenoh router (router-mode session) until SIGINT/SIGTERM: what `dnmpc cluster up --router` runs."""
-    from bus.session import LEASE_KEY
-    from supervisor.launch import router
-
-    _logging()
-    raise typer.Exit(router.main(listen, {LEASE_KEY: lease_ms} if lease_ms else None))
+    launch_fleet(scenario, seed, out, launch)
 
 
 @app.command("sweep")

@@ -168,7 +168,7 @@ def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, dur
               clock: str, rtf: float, place: Placement) -> dict[tuple[str, int], list[str]]:
     """The command line of every process, by (role, id); the router's first (it starts first)."""
     cli = [sys.executable, "-m", "supervisor.cli"]
-    roles = {("router", 0): [*cli, "router", "--listen", place.endpoint]} if place.router else {}
+    roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint]} if place.router else {}
     roles[("supervisor", 0)] = [
         *cli, "supervisor", scenario_path, "--connect" if place.router else "--listen", place.endpoint, "--run", run,
         "--out", str(out), "--seed", str(seed), "--clock", clock, "--rtf", str(rtf),

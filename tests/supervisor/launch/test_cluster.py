@@ -96,13 +96,14 @@ def _until_running(p: subprocess.Popen) -> None:
 @needs_root
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm", "kill agent"])
 def test_nothing_is_left_after_an_interrupted_run(tmp_path, how):
-    out = tmp_path / "run"
+    """Ctrl-C runs with the router: everyone connects through it, and it goes with the rest."""
+    out, router = tmp_path / "run", how == "ctrl-c"
     p = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "cluster", "up", str(_scenario(tmp_path, FAST)),
-                          "--duration", "30", "--out", str(out)], cwd=ROOT, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+                          "--duration", "30", "--out", str(out), *(["--router"] if router else [])], cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         _until_running(p)
-        assert len(_left(p.pid)) == 5  # hub, supervisor, three agents
+        assert len(_left(p.pid)) == 5 + router  # hub, supervisor, three agents (and the router)
         if how == "ctrl-c":  # the terminal's SIGINT reaches the whole process group
             os.killpg(p.pid, signal.SIGINT)
         elif how == "sigterm":
@@ -120,7 +121,7 @@ def test_nothing_is_left_after_an_interrupted_run(tmp_path, how):
     assert code == (1 if how == "kill agent" else 130)
     assert not _left(p.pid)
     s = json.loads((out / "summary.json").read_text())
-    assert len(s["processes"]) == 4 and not [q for q in s["processes"] if _alive(q["pid"])]
+    assert len(s["processes"]) == 4 + router and not [q for q in s["processes"] if _alive(q["pid"])]
 
 
 def test_without_root_one_line_and_an_error():
