@@ -191,7 +191,7 @@ def main(cfg: AgentConfig, key: bytes | None = None, tls: Tls | None = None) -> 
     """The agent over Zenoh; every message in the run's envelope under ``key`` (None: an insecure run)."""
     # Pay the codec's first-call cost (torch's import for nn: ~2.8 s) before saying ready.
     codec_from_spec(cfg.codec).encode(cfg.model.T * np.arange(cfg.Np + 1), np.zeros((cfg.Np + 1, cfg.model.nz)))
-    with open_session(connector(cfg.endpoint, tls)) as session:
+    with open_session(connector(cfg.endpoint, tls=tls, lease_ms=cfg.lease_ms)) as session:
         proc = _Process(cfg, ZenohTransport(session), key)
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
         code = proc.run()

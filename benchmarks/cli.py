@@ -61,3 +61,14 @@ def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JS
 
     result = agent.run()
     emit(result, as_json, agent.table(result))
+
+
+@bench_app.command("cluster")
+def bench_cluster(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
+    """The triangle in `dnmpc cluster up` against `dnmpc up`: summary, start-up, a 2 s link cut (root)."""
+    from benchmarks import cluster
+    from supervisor.launch.netns import require_root
+
+    require_root("dnmpc bench cluster")
+    result = cluster.run()
+    emit(result, as_json, cluster.describe(result))

@@ -8,7 +8,6 @@ non-zero exit code; `--json` prints exactly one JSON object on stdout.
 from __future__ import annotations
 
 import sys
-from enum import StrEnum
 
 import typer
 import zenoh
@@ -16,68 +15,25 @@ from typer._click.exceptions import NoArgsIsHelpError  # typer vendors click; no
 from typer.exceptions import TyperException
 
 from benchmarks.cli import bench_app, emit
+from supervisor.launch.commands import (
+    INSECURE_HELP,
+    KEY_FILE_HELP,
+    RUN_OPTIONS,
+    TLS_HELP,
+    ClockMode,
+    ExitError,
+    cluster_app,
+    finite,
+    launch_fleet,
+    run_key,
+    tls_of,
+    writable,
+)
 
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
                   help="Robust distributed NMPC of vehicle fleets over Zenoh.")
 app.add_typer(bench_app, name="bench")
-
-
-class ClockMode(StrEnum):
-    lockstep = "lockstep"
-    wall = "wall"
-
-
-class ExitError(Exception):
-    """A user-facing failure: printed as one line, exit code 1."""
-
-
-def _finite(param: typer.CallbackParam, value: float | None) -> float | None:
-    """A number option must be finite (typer's min lets inf through, and NaN compares false)."""
-    import math
-
-    if value is not None and not math.isfinite(value):
-        raise ExitError(f"--{param.name}: expected a finite number, got {value}")
-    return value
-
-
-def _writable(option: str, folder) -> None:
-    """``folder`` exists or is created, and a file can be written in it; checked before any process starts."""
-    import tempfile
-    from pathlib import Path
-
-    try:
-        Path(folder).mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-    except OSError as exc:
-        raise ExitError(f"{option} {folder}: not a writable directory ({exc.strerror})") from None
-
-
-KEY_FILE_HELP = "The run key: a file of hex digits (`dnmpc up` writes a fresh one per run; deploy: a secret)."
-INSECURE_HELP = "Run without authenticating messages: anyone who reaches the endpoint can steer the fleet."
-TLS_HELP = "Mutual TLS to a router: DIR/ca.pem, DIR/<name>.pem, DIR/<name>-key.pem (deploy/make-certs.sh)."
-
-
-def _run_key(key_file: str, insecure: bool, who: str) -> bytes | None:
-    """The key every message of the run is authenticated under; None only when --insecure says so."""
-    if key_file and insecure:
-        raise ExitError("--key-file and --insecure: give one of them")
-    if insecure:
-        print(f"dnmpc {who}: --insecure: the messages of this run are not authenticated; anyone who reaches "
-              "its endpoint can steer its vehicles", file=sys.stderr)
-        return None
-    if not key_file:
-        raise ExitError("--key-file PATH is required: every message of a run is authenticated under its key "
-                        "(`dnmpc up` makes one; --insecure runs without)")
-    from bus.run_key import read_key_file
-
-    return read_key_file(key_file)
-
-
-def _tls(tls_dir: str, name: str):
-    from bus.session import Tls
-
-    return Tls.from_dir(tls_dir, name) if tls_dir else None
+app.add_typer(cluster_app, name="cluster")
 
 
 @app.command("design")
@@ -158,14 +114,17 @@ def supervisor_cmd(
     run: str = typer.Option("run", "--run", help="Run name (key expression prefix)."),
     out: str = typer.Option("runs/last", "--out", help="Run directory."),
     seed: int = typer.Option(-1, "--seed", help="Seed of delays and noise (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
+    duration: float = typer.Option(None, "--duration", min=0.01, callback=finite,
                                    help="Simulated seconds (default: the scenario's)."),
     clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=_finite,
+    rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=finite,
                               help="wall: simulated seconds per wall second."),
     key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP),
     insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP),
     tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: supervisor."),
+    netns_tag: str = typer.Option("", "--netns-tag", help="The network namespaces of `dnmpc cluster up` "
+                                  "(the agents' real links to cut)."),
+    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
 ) -> None:
     """The supervisor alone: plants, network emulator, reference clock."""
     import shutil
@@ -176,12 +135,13 @@ def supervisor_cmd(
 
     _logging()
     sc = _fleet(scenario)
-    key = _run_key(key_file, insecure, "supervisor")
+    key = run_key(key_file, insecure, "supervisor")
     seed = sc.seed if seed < 0 else seed
-    cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect))
-    _writable("--out", out)  # the run keeps what it ran: `dnmpc report` recomputes from it
+    cfg = supervisor_config(sc, connect or listen, run, Path(out), seed, duration, str(clock), rtf, bool(connect),
+                            netns_tag or None, lease_ms)
+    writable("--out", out)  # the run keeps what it ran: `dnmpc report` recomputes from it
     shutil.copyfile(scenario, Path(out) / f"scenario{Path(scenario).suffix}")
-    code = loop.main(cfg, key=key, tls=_tls(tls_dir, "supervisor"))
+    code = loop.main(cfg, key=key, tls=tls_of(tls_dir, "supervisor"))
     if code:
         raise typer.Exit(code)
 
@@ -195,6 +155,7 @@ def agent_cmd(
     key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP),
     insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP),
     tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: agent-<id>."),
+    lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
 ) -> None:
     """One agent alone (Algorithm 7): solve, compress, exchange over Zenoh."""
     import logging
@@ -204,9 +165,9 @@ def agent_cmd(
     from supervisor.scenario.fleet_config import agent_config
 
     _logging()
-    key = _run_key(key_file, insecure, f"agent {agent_id}")
-    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run), key=key,
-                        tls=_tls(tls_dir, f"agent-{agent_id}"))
+    key = run_key(key_file, insecure, f"agent {agent_id}")
+    code = process.main(agent_config(_fleet(scenario), agent_id, connect, run, lease_ms), key=key,
+                        tls=tls_of(tls_dir, f"agent-{agent_id}"))
     # Its session is closed and its last event flushed: exit now. The interpreter's teardown of torch
     # (nn codec) took over 10 s with ten agents on a loaded machine, past the launcher's patience.
     logging.shutdown()
@@ -218,31 +179,24 @@ def agent_cmd(
 @app.command("up")
 def up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
-    clock: ClockMode = typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
-    rtf: float = typer.Option(1.0, "--rtf", min=0.01, callback=_finite,
-                              help="wall: simulated seconds per wall second."),
-    seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
-                                   help="Simulated seconds."),
-    out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
-    insecure: bool = typer.Option(False, "--insecure", help=INSECURE_HELP + " (Default: a fresh key per run.)"),
+    clock: ClockMode = RUN_OPTIONS["clock"],
+    rtf: float = RUN_OPTIONS["rtf"],
+    seed: int = RUN_OPTIONS["seed"],
+    duration: float = RUN_OPTIONS["duration"],
+    out: str = RUN_OPTIONS["out"],
+    insecure: bool = RUN_OPTIONS["insecure"],
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
-    from pathlib import Path
 
-    sc = _fleet(scenario)  # the gate first: a bad scenario is one line, before matplotlib's import (1 s)
-    seed = sc.seed if seed < 0 else seed
-    folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
-    _writable("--out", folder)
-    from supervisor.launch.launcher import up
+    def launch(sc, seed, folder):
+        from supervisor.launch.launcher import up  # after the gate: a bad scenario is one line, before matplotlib
+        from supervisor.scenario.fleet_config import real_links
 
-    code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-              sc.supervisor_timeout, insecure)
-    summary = folder / "summary.json"
-    if summary.exists():
-        print(summary.read_text())
-    if code:
-        raise typer.Exit(code)
+        real_links(sc, None)  # none without the cluster: refused here, in one line
+        return up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
+                  sc.supervisor_timeout, insecure)
+
+    launch_fleet(scenario, seed, out, launch)
 
 
 @app.command("sweep")
@@ -252,7 +206,7 @@ def sweep_cmd(
                                     "(dotted path, e.g. network.delay.high=0.5,1,2); repeat for a grid."),
     seeds: int = typer.Option(3, "--seeds", min=1, help="Seeds per grid point: 1..N."),
     jobs: int = typer.Option(0, "--jobs", min=0, help="Runs at once (default: the number of cores)."),
-    duration: float = typer.Option(None, "--duration", min=0.01, callback=_finite,
+    duration: float = typer.Option(None, "--duration", min=0.01, callback=finite,
                                    help="Simulated seconds of every run."),
     out: str = typer.Option("", "--out", help="Sweep directory (default runs/sweep-<scenario>)."),
     cell: int = typer.Option(None, "--cell", min=0, help="Run only this grid cell (a Kubernetes Job's index)."),

@@ -19,6 +19,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bus import events
@@ -55,7 +56,7 @@ class _Fleet:
         role, i = key
         p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                              env=self.env)
-        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
+        prefix = f"[agent {i}]" if role == "agent" else f"[{role}]"
         for target in (self._pump_events, self._pump_log):
             t = threading.Thread(target=target, args=(p, prefix), daemon=True)
             t.start()
@@ -114,11 +115,11 @@ class _Fleet:
     def agents(self) -> list[tuple[int, subprocess.Popen]]:
         return [(i, p) for (role, i), p in self.current.items() if role == "agent"]
 
-    def failed_agent(self) -> tuple[int, int] | None:
-        """An agent that exited non-zero without the schedule asking: its id and exit code."""
-        for i, p in self.agents():
-            if p.poll() not in (None, 0) and p.pid not in self.killed:
-                return i, p.returncode
+    def failed(self) -> tuple[str, int, int] | None:
+        """An agent (or the router) that exited non-zero without the schedule asking: role, id, exit code."""
+        for (role, i), p in self.current.items():
+            if role != "supervisor" and p.poll() not in (None, 0) and p.pid not in self.killed:
+                return role, i, p.returncode
         return None
 
     def wait_agents(self, timeout: float) -> None:
@@ -152,18 +153,34 @@ class _Fleet:
                 for r, i, p in self.started]
 
 
+@dataclass(frozen=True)
+class Placement:
+    """Where the processes of a run are and how they reach one another: by default all on this
+    host's loopback, the supervisor listening; `dnmpc cluster up` puts each in a network
+    namespace of its own (a command prefix) and may add a router that everyone connects to."""
+
+    endpoint: str  # where the supervisor (or the router) listens and the others connect
+    router: bool = False  # a router process listens at ``endpoint``; the supervisor connects too
+    prefix: dict[tuple[str, int], tuple[str, ...]] = field(default_factory=dict)  # per (role, id)
+    options: tuple[str, ...] = ()  # options of every process
+    supervisor_options: tuple[str, ...] = ()
+
+
 def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, duration: float | None, out: Path,
-              clock: str, rtf: float, auth: list[str]) -> dict[tuple[str, int], list[str]]:
-    endpoint = free_endpoint()
-    sys.stderr.write(f"dnmpc up: run {run} on {endpoint}\n")
+              clock: str, rtf: float, place: Placement, auth: list[str]) -> dict[tuple[str, int], list[str]]:
+    """The command line of every process, by (role, id); the router's first (it starts first). ``auth``:
+    how the supervisor and the agents get the run's key (never the key itself)."""
+    sys.stderr.write(f"dnmpc up: run {run} on {place.endpoint}\n")
     sys.stderr.flush()
     cli = [sys.executable, "-m", "supervisor.cli"]
-    sup_cmd = [*cli, "supervisor", scenario_path, "--listen", endpoint, "--run", run, "--out", str(out),
-               "--seed", str(seed), "--clock", clock, "--rtf", str(rtf), *auth] + (
-                   ["--duration", str(duration)] if duration is not None else [])
-    return {("supervisor", 0): sup_cmd} | {
-        ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run, *auth]
-        for i in agent_ids}
+    roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint]} if place.router else {}
+    roles[("supervisor", 0)] = [
+        *cli, "supervisor", scenario_path, "--connect" if place.router else "--listen", place.endpoint, "--run", run,
+        "--out", str(out), "--seed", str(seed), "--clock", clock, "--rtf", str(rtf),
+        *(["--duration", str(duration)] if duration is not None else []), *place.supervisor_options, *auth]
+    roles |= {("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", place.endpoint, "--run", run,
+                             *auth] for i in agent_ids}
+    return {k: [*place.prefix.get(k, ()), *cmd, *place.options] for k, cmd in roles.items()}
 
 
 def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
@@ -171,9 +188,9 @@ def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
     sup = fleet.current[("supervisor", 0)]
     while sup.poll() is None:
         fleet.handle()
-        dead = fleet.failed_agent()
+        dead = fleet.failed()
         if dead:
-            sys.stderr.write(f"dnmpc up: agent {dead[0]} exited with code {dead[1]}; stopping the run\n")
+            sys.stderr.write(f"dnmpc up: {dead[0]} {dead[1]} exited with code {dead[2]}; stopping the run\n")
             return 1
         time.sleep(0.02)
     fleet.handle()
@@ -189,24 +206,27 @@ def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
 
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, insecure: bool = False) -> int:
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, insecure: bool = False,
+       placement: Placement | None = None) -> int:
     """The run; its key is fresh, in a 0600 file of a private directory that lives as long as the run
     (restarted agents read it too), named to the children by its path, never by its value."""
+    args = (scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
+            placement or Placement(free_endpoint()))
     if insecure:
         sys.stderr.write("dnmpc up: --insecure: the messages of this run are not authenticated\n")
-        return _up(scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
-                   ["--insecure"])
+        return _up(*args, ["--insecure"])
     with tempfile.TemporaryDirectory(prefix="dnmpc-key-") as private:  # mode 0700
-        key_file = write_key_file(Path(private) / "run.key")
-        return _up(scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
-                   ["--key-file", str(key_file)])
+        return _up(*args, ["--key-file", str(write_key_file(Path(private) / "run.key"))])
 
 
 def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-        clock: str, rtf: float, supervisor_timeout: float, auth: list[str]) -> int:
+        clock: str, rtf: float, supervisor_timeout: float, placement: Placement, auth: list[str]) -> int:
     run = f"{name}-{seed}-{os.getpid()}"
+    # Started as a background job, SIGINT comes ignored, and the children would inherit that and ignore
+    # stop()'s SIGINT: a handler of our own is reset to the default in every child.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     bar = ProgressBar()
-    fleet = _Fleet(_commands(scenario_path, agent_ids, run, seed, duration, out, clock, rtf, auth), bar)
+    fleet = _Fleet(_commands(scenario_path, agent_ids, run, seed, duration, out, clock, rtf, placement, auth), bar)
     try:
         code = _supervise(fleet, supervisor_timeout)
     except KeyboardInterrupt:
@@ -215,7 +235,7 @@ def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration
     finally:
         fleet.stop()
         bar.stop()
-    if code == 0 and not fleet.supervisor_killed and fleet.failed_agent() is not None:
+    if code == 0 and not fleet.supervisor_killed and fleet.failed() is not None:
         code = 1
     finish_summary(out, name, seed, clock, fleet.processes(), fleet.actions, fleet.safe_stops)
     if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened

@@ -139,7 +139,8 @@ def write_summary(out: Path, scenario, seed: int, clock: str, core: dict, proces
         **{k: core[k] for k in ("sim_time_s", "wall_time_s", "min_separation", "r_min", "collisions",
                                 "constraint_violations", "packets", "delay_s", "solve_ms", "solver_failures",
                                 "solves", "deadline_misses", "authenticated", "rejected")},
-        clock_sync={"offset_error_max": core["clock_offset_error_max"]}, **d, processes=processes)
+        clock_sync={"offset_error_max": core["clock_offset_error_max"]}, **d, processes=processes,
+        network_real=core.get("network_real"))  # a cluster run's
     summary.write(out / "summary.json")
     return summary
 

@@ -54,6 +54,59 @@ class Process(_Part):
     peak_rss_mb: float | None = None
 
 
+class RealCut(_Part):
+    """One cut of an agent's real link (decisions D-C1): simulated times, and wall seconds where said."""
+    id: int
+    start: float
+    end: float
+    lost_t: float | None  # when the supervisor lost the agent; None: the cut was too short for the lease
+    detect_wall_s: float | None  # wall seconds from the cut to that
+    lost_in_cut: int  # measurements and deliveries published to it meanwhile, unawares
+    back_t: float | None  # when its session was back
+    rejoin_wall_s: float | None  # wall seconds from the link's return to that
+    rejoin_s: float | None  # simulated seconds from then to its first control
+    lost_down: int  # deliveries due to it while it was down
+
+
+class NetworkReal(_Part):
+    """What the real network of a cluster run did."""
+    cuts: list[RealCut]
+    n_cuts: int
+    reconnections: int
+    lost_in_cut: int
+    bandwidth_kbit: dict[str, float]  # agent id -> its tbf cap
+
+
+class ClusterMember(_Part):
+    netns: str
+    address: str
+
+
+class TbfCounts(_Part):
+    bytes: int
+    packets: int
+    drops: int
+    overlimits: int  # packets that waited for tokens
+
+
+class Cap(_Part):
+    """An agent's link under tbf, and what tbf did on it over the run."""
+    kbit: float
+    egress: TbfCounts  # from the agent
+    ingress: TbfCounts  # to the agent
+
+
+class ClusterInfo(_Part):
+    """`dnmpc cluster up`: each process's network namespace and address on the bridge."""
+    router: bool
+    lease_ms: int
+    members: dict[str, ClusterMember]
+    caps: dict[str, Cap] = {}  # member label -> its bandwidth_kbit cap and counts
+
+
+CLUSTER_ONLY = ("network_real", "cluster")
+
+
 class _Written(_Part):
     @field_serializer("processes", check_fields=False)
     def _processes(self, processes: list[Process]) -> list[dict]:
@@ -62,7 +115,11 @@ class _Written(_Part):
     def write(self, path: Path) -> None:
         """Whole or not at all (a temp file renamed): a reader or a kill never sees half a summary."""
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.model_dump(), indent=1) + "\n")
+        data = self.model_dump()
+        for key in CLUSTER_ONLY:  # absent, not null, outside a cluster run
+            if data.get(key, 0) is None:
+                del data[key]
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
         os.replace(tmp, path)
 
 
@@ -92,6 +149,8 @@ class Summary(_Written):
     small_gain: dict
     faults: list[dict]
     processes: list[Process]
+    network_real: NetworkReal | None = None  # a cluster run's
+    cluster: ClusterInfo | None = None  # a cluster run's
     complete: bool = True
 
 
@@ -103,6 +162,7 @@ class PartialSummary(_Written):
     sim_time_s: float
     faults: list[dict]
     processes: list[Process]
+    cluster: ClusterInfo | None = None  # a cluster run's
     complete: bool = False
 
 

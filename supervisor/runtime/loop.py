@@ -41,6 +41,7 @@ from supervisor.runtime.controls import Controls, spread
 from supervisor.runtime.faults import READY_TIMEOUT_S, Faults
 from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.network.emulator import Emulator
+from supervisor.runtime.network.real_links import CutLog
 from supervisor.runtime.plant import Plants
 from supervisor.runtime.recorder import Recorder
 
@@ -70,7 +71,8 @@ class Supervisor:
         self.deliver = {i: transport.publisher(keys.deliver(i)) for i in self.ids}
         self.beacon = transport.publisher(keys.clock())
         self.live = Liveliness(transport, keys, set(self.ids), self.boundary.rejections)
-        self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up)
+        self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up,
+                             CutLog(cfg.real_links, self.net.stats))
         self.controls = Controls(cfg, self.plants, self.faults, self.rec, self.boundary)
         self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
@@ -114,6 +116,7 @@ class Supervisor:
                 step=n, t_ref=t, x=tuple(self.plants.measure(i)),
                 n_deliveries=0 if self.wall else self.announced[i])))
             self.announced[i] = 0
+            self.faults.cuts.unreached(i)
         if self.wall:
             self.controls.asked(due, n)
             return
@@ -159,6 +162,7 @@ class Supervisor:
         for dst, data in self.net.release(t, self.faults.down):  # sealed now: the stamp is the delivery's
             self.boundary.send(self.deliver[dst], self.keys.deliver(dst), data)
             self.announced[dst] += 1
+            self.faults.cuts.unreached(dst)
         due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
         for i in due:
             self.next_k[i] += 1
@@ -200,6 +204,7 @@ class Supervisor:
             "packets": {**self.net.stats, "rejected": self.net.stats["rejected"] + self.controls.rejected},
             "delay_s": spread(d), **self.controls.core(), "faults": self.faults.log,
             "rejected": self.boundary.rejected(), "authenticated": self.boundary.authenticated,
+            "network_real": self.faults.cuts.summary(),
         }
 
 
@@ -207,8 +212,8 @@ def main(cfg: SupervisorConfig, key: bytes | None = None, tls: Tls | None = None
     """Run the supervisor of ``cfg`` and write the run's summary; the exit code. Messages are sealed and
     opened under ``key`` (None: an --insecure run)."""
     (cfg.out / "summary.json").unlink(missing_ok=True)  # a run directory used before: never its old summary
-    session_cfg = connector(cfg.endpoint, tls) if cfg.through_router else listener(cfg.endpoint, tls)
-    with open_session(session_cfg) as session:
+    make = connector if cfg.through_router else listener
+    with open_session(make(cfg.endpoint, tls=tls, lease_ms=cfg.lease_ms)) as session:
         core = Supervisor(cfg, ZenohTransport(session), key).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])

@@ -14,12 +14,13 @@ from agents.reference import WaypointPath
 from bus.clock import LocalClock
 from supervisor.runtime.config import PlantSpec, SupervisorConfig
 from supervisor.runtime.network.link_model import Burst, LinkModel
+from supervisor.runtime.network.real_links import Cut, RealLinks
 from supervisor.scenario.gate import PLANT_STEP_S
 from supervisor.scenario.resolve import fleet_model, settings
-from supervisor.scenario.schema import FleetScenario
+from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 
-def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
+def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, lease_ms: int | None = None) -> AgentConfig:
     own = settings(sc, agent_id)
     a, d = own.spec, sc.defaults
     model = fleet_model(sc, agent_id)
@@ -44,13 +45,29 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=model.constrained, silence_s=sc.supervisor_timeout,
-        clock=LocalClock(a.clock.offset, a.clock.drift),
+        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms,
     )
+
+
+def real_links(sc: FleetScenario, netns_tag: str | None) -> RealLinks | None:
+    """The scenario's real links in the cluster ``netns_tag``; an error if it has some and no cluster."""
+    if sc.real_links and netns_tag is None:
+        i = next(iter(sc.real_links))
+        raise ScenarioError(f"{sc.name}: network.links: agent = {i}: a real link (cut, bandwidth_kbit) needs "
+                            "`dnmpc cluster up` (network namespaces)")
+    if netns_tag is None:
+        return None
+    return RealLinks(tag=netns_tag, cuts=tuple(sorted(Cut(i, *iv) for i, ln in sc.real_links.items() for iv in ln.cut)),
+                     bandwidth_kbit={i: ln.bandwidth_kbit for i, ln in sc.real_links.items()
+                                     if ln.bandwidth_kbit is not None})
 
 
 def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, seed: int,
                       duration: float | None, clock: str = "lockstep", rtf: float = 1.0,
-                      through_router: bool = False) -> SupervisorConfig:
+                      through_router: bool = False, netns_tag: str | None = None,
+                      lease_ms: int | None = None) -> SupervisorConfig:
+    """The supervisor's configuration; ``netns_tag``: the namespaces of a cluster run (`dnmpc cluster up`),
+    which the scenario's real links (cut, bandwidth_kbit) need."""
     plants = []
     for a in sc.agents:
         model, own = fleet_model(sc, a.id), settings(sc, a.id)  # checked at load (supervisor/scenario/gate.py)
@@ -67,7 +84,7 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
         for src in srcs:
             receivers[src].append(dst)
     net = sc.network
-    overrides = {(ln.src, ln.dst): ln for ln in net.links}
+    overrides = {(ln.src, ln.dst): ln for ln in net.links if ln.agent is None}
     links = {}
     for src, dsts in receivers.items():
         for dst in dsts:
@@ -87,4 +104,5 @@ def supervisor_config(sc: FleetScenario, endpoint: str, run: str, out: Path, see
                             duration=duration if duration is not None else sc.duration, plants=tuple(plants),
                             receivers=receivers, links=links, leader=sc.leader, r_min=sc.r_min, seed=seed,
                             record_every=round(0.1 / PLANT_STEP_S), clock=clock, rtf=rtf,
-                            through_router=through_router, faults=tuple(sc.faults), scenario=sc)
+                            through_router=through_router, faults=tuple(sc.faults),
+                            real_links=real_links(sc, netns_tag), lease_ms=lease_ms, scenario=sc)
