@@ -11,7 +11,7 @@ import pytest
 
 from bus.run_key import read_key_file
 from supervisor import cli
-from supervisor.launch import launcher
+from supervisor.launch import commands, launcher
 
 TRIANGLE = "scenarios/triangle.toml"
 
@@ -29,7 +29,7 @@ def test_a_run_key_or_insecure_is_required(command, args, match, tmp_path, capsy
 
 
 def test_insecure_says_so(capsys):
-    assert cli._run_key("", True, "agent 1") is None
+    assert commands.run_key("", True, "agent 1") is None
     assert "not authenticated" in capsys.readouterr().err
 
 

@@ -132,6 +132,10 @@ def _check_network(net, ids: set[int], edges: set[tuple[int, int]]) -> None:
     _check_delay("network.delay", net.delay)
     for k, ln in enumerate(net.links):
         where = f"network.links.{k}"
+        if ln.agent is not None:  # a real link of the cluster (`dnmpc cluster up`): cut, bandwidth_kbit
+            if ln.agent not in ids:
+                raise GateError(f"{where}.agent", f"unknown agent {ln.agent} (ids {sorted(ids)})")
+            continue
         if (ln.src, ln.dst) not in edges:
             raise GateError(where, f"{ln.src} -> {ln.dst} is not an edge of the graph")
         _check_delay(f"{where}.delay", ln.delay)
