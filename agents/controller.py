@@ -78,8 +78,8 @@ class Controller:
         if self._last_U is not None and self._age + 1 < pb.Nc:
             U = shift(self._last_U)
             plan = self.solver.evaluate(sp, U)
-            if plan.max_violation > FEASIBILITY_TOL:
-                log.warning("shifted plan violates the constraints by %.3g from the current state", plan.max_violation)
+            if plan.slack > FEASIBILITY_TOL:
+                log.warning("shifted plan exceeds the state constraints by %.3g from the current state", plan.slack)
             self._last_U, self._age = U, self._age + 1
             return ControlStep(U[0], Source.shifted_plan, plan, "", 0.0, 0)
         self.reset()

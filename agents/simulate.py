@@ -50,6 +50,7 @@ class SimResult:
     iterations: list[np.ndarray]
     costs: list[np.ndarray]  # optimal value V^i_t
     phi_exact: list[np.ndarray]  # exact potential [5.26] of the plan followed
+    slacks: list[np.ndarray]  # largest slack of the soft state constraints of the plan followed
     counts: list[dict] = field(default_factory=list)
 
     def trajectory(self, i: int) -> np.ndarray:
@@ -73,7 +74,8 @@ def simulate(agents: list[SimAgent], steps: int,
     last_plans: list[np.ndarray | None] = [None] * N
     res = SimResult(T=T, states=np.empty(0), inputs=[[] for _ in agents], plans=[[] for _ in agents],
                     sources=[[] for _ in agents], solve_ms=[[] for _ in agents],
-                    iterations=[[] for _ in agents], costs=[[] for _ in agents], phi_exact=[[] for _ in agents])
+                    iterations=[[] for _ in agents], costs=[[] for _ in agents], phi_exact=[[] for _ in agents],
+                    slacks=[[] for _ in agents])
     for k in range(steps):
         t = k * T
         new_plans = []
@@ -112,6 +114,7 @@ def simulate(agents: list[SimAgent], steps: int,
             res.iterations[i].append(step.iterations)
             res.costs[i].append(sol.cost if step.source is Source.optimal else np.nan)
             res.phi_exact[i].append(phi)
+            res.slacks[i].append(sol.slack)
         for i, a in enumerate(agents):
             x_next = a.plant.step(xs[i], res.inputs[i][-1])
             if a.disturbance is not None:
@@ -126,5 +129,6 @@ def simulate(agents: list[SimAgent], steps: int,
     res.iterations = [np.array(v) for v in res.iterations]
     res.costs = [np.array(v) for v in res.costs]
     res.phi_exact = [np.array(v) for v in res.phi_exact]
+    res.slacks = [np.array(v) for v in res.slacks]
     res.counts = [dict(a.controller.counts) for a in agents]
     return res

@@ -146,6 +146,9 @@ def online(inp: DesignInputs, d: Design) -> tuple[dict, object]:
     report = {"steps": inp.steps, "compute_s": float(np.sum(res.solve_ms[0]) / 1e3), "wall_s": wall,
               "solve_ms_p50": float(np.median(res.solve_ms[0])), "violations": violations,
               "solver_failures": int(res.counts[0].get("solver_failures", 0)),
+              # Algorithm 1 guarantees recursive feasibility: the soft constraints' slacks stay 0
+              "slack_max": float(np.max(res.slacks[0], initial=0.0)),
+              "slack_steps": int(np.sum(res.slacks[0] > 0)),
               "settled_radius": float(np.max(np.linalg.norm(tail, axis=1))),
               "final_state": x[-1].tolist(),
               "in_terminal_set_at_end": bool(x[-1] @ term.Qf @ x[-1] <= inp.terminal_level)}

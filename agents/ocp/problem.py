@@ -21,6 +21,11 @@ class PotentialMode(StrEnum):
     additive = "additive"  # J + weight * Phi, as the fleet example [5.95] writes it
 
 
+# Price of one unit of slack on a state box or the terminal set. Exact when it exceeds the sum of
+# the hard problem's multipliers: IPOPT measured at most 87 on the crossing AUVs (decisions D-M2).
+SLACK_PENALTY = 1e4
+
+
 def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.ndim == 1 and shape[0] == shape[1] and a.size == shape[0]:
@@ -97,6 +102,7 @@ class OcpProblem:
     terminal_level: float | None = None  # a of X_f = {e : e' Qf e <= a}, l = Nc..Np [5.16]
     collision: CollisionSpec | None = None
     constrained_states: tuple[int, ...] | None = None  # rows of x with box constraints; None: all
+    slack_penalty: float = SLACK_PENALTY  # mu of the soft state constraints' L1 penalty (decisions D-M2)
     angle_states: tuple[int, ...] = ()  # z rows that are angles (goal errors wrapped)
     extra: dict = field(default_factory=dict)
 
@@ -127,6 +133,8 @@ class OcpProblem:
         if any(not 0 <= r < m.n for r in rows):
             raise ValueError(f"constrained_states: indices must be in [0, {m.n}), got {rows}")
         set_(self, "constrained_states", rows)
+        if not self.slack_penalty > 0:
+            raise ValueError(f"slack_penalty: must be positive, got {self.slack_penalty}")
 
     @property
     def n_neighbours(self) -> int:

@@ -8,7 +8,13 @@ variables) for the dense SQP of agents/ocp/sqp.py.
 
 Tightened state boxes [5.42] enter through the constraint bounds (lbg/ubg),
 which CasADi takes at every call, so the tightening radii change nothing that
-is compiled.
+is compiled. Inputs stay hard (decision bounds); the state boxes and the
+terminal set are soft: one slack per constrained state row (shared by the
+horizon) and one for the terminal set, s >= 0, relax them, and the cost pays
+an exact L1 penalty mu s (docs/decisions.md D-M2). So the NLP, and every QP of
+the SQP started from a point whose slacks cover its violation, has a
+solution from any measured state; where the hard problem is feasible and mu
+exceeds its multipliers, the slacks are 0 at the optimum.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import numpy as np
 
 from agents.ocp.collision_potential import smooth_potential
 from agents.ocp.problem import OcpProblem, PotentialMode, StepParams
-from agents.ocp.sqp import DenseSqp
+from agents.ocp.sqp import DenseSqp, SqpOptions
 
 # Constraint residual accepted as feasible after a solve: well above the
 # solvers' own primal tolerance (1e-6), far below any physical margin.
@@ -48,16 +54,17 @@ class Solution:
     inputs: np.ndarray  # (Np, m) all inputs, terminal law included
     states: np.ndarray  # (Np+1, n) nominal prediction
     outputs: np.ndarray  # (Np+1, nz) fleet-coordinate plan
-    cost: float  # J~ = J (1 + Phi) or J + w Phi: the optimal value V
+    cost: float  # J~ = J (1 + Phi) or J + w Phi (+ the slack penalty): the optimal value V
     J: float
     phi: float  # smooth potential at the solution
-    max_violation: float
+    max_violation: float  # of the softened constraints and the input bounds
+    slack: float  # the largest slack: by how much a state box or the terminal set is exceeded
 
 
 class OcpSolver:
     """The compiled solver of one OcpProblem; ``solve`` per step."""
 
-    def __init__(self, problem: OcpProblem, kind: SolverKind = SolverKind.sqp):
+    def __init__(self, problem: OcpProblem, kind: SolverKind = SolverKind.sqp, sqp: SqpOptions | None = None):
         self.problem = problem
         self.kind = SolverKind(kind)
         pb, mdl = problem, problem.model
@@ -70,6 +77,9 @@ class OcpSolver:
         active = ca.SX.sym("active", M)
         align = ca.SX.sym("align", nz, M)
         rho = ca.SX.sym("rho", Np + 1)  # rho_x,k + rho_w,k of [5.24]
+        rows = list(pb.constrained_states)
+        n_slack = len(rows) + (pb.terminal_level is not None)
+        slack = ca.SX.sym("slack", n_slack)  # one per state row, then the terminal set's
 
         # J = |r|^2 with r the stacked weighted residuals of [5.95].
         LQ, LR, LQf = (ca.DM(_sqrtm(a)) for a in (pb.Q, pb.R, pb.Qf))
@@ -118,32 +128,42 @@ class OcpSolver:
             cost = J * (1 + phi) + pb.potential_scale * phi  # [5.27] with the cost floor J0 (decisions D6)
         else:
             cost = J + pb.potential_scale * phi  # [5.95]
+        cost = cost + pb.slack_penalty * ca.sum1(slack)  # exact L1 penalty of the soft constraints
 
-        g = []
-        rows = list(pb.constrained_states)
+        # Hard rows h(U) kept for the residual of a plan; each is softened by its slack in g:
+        # x - s <= hi and x + s >= lo for the boxes, e' Qf e - s <= a for the terminal set.
+        hard, upper, lower = [], [], []
+        s_box = slack[: len(rows)]
         for k in range(1, Np + 1):  # tightened state boxes X~_l [5.42]
             if rows:
-                g.append(xs[k][rows])
+                hard.append(xs[k][rows])
+                upper.append(xs[k][rows] - s_box)
+                lower.append(xs[k][rows] + s_box)
         if pb.terminal_level is not None:  # terminal set x~_l in X_f, k = Nc..Np [5.16]
             for k in range(Nc, Np + 1):
                 e = zs[k] - goal[:, k]
-                g.append(e.T @ ca.DM(pb.Qf) @ e)
+                hard.append(e.T @ ca.DM(pb.Qf) @ e)
+                upper.append(hard[-1] - slack[-1])
+        g = upper + lower
+        self._n_box = Np * len(rows)
         self._n_terminal = (Np + 1 - Nc) if pb.terminal_level is not None else 0
+        self._n_slack, self._rows = n_slack, rows
 
         p = ca.vertcat(x0, ca.vec(goal), u_ref, *[ca.vec(z) for z in plans], active, ca.vec(align), rho)
-        w = ca.vec(U)
+        w = ca.vertcat(ca.vec(U), slack)
         gvec = ca.vertcat(*g) if g else ca.SX(0, 1)
         nlp = {"x": w, "p": p, "f": cost, "g": gvec}
         with _stdout_to_stderr():  # qpOASES prints its licence banner on stdout when built
             if self.kind is SolverKind.sqp:
-                self._solver = DenseSqp(w, p, cost, gvec)
+                self._solver = DenseSqp(w, p, cost, gvec, sqp or SqpOptions())
             else:
                 self._solver = ca.nlpsol("ocp", "ipopt", nlp, _IPOPT_OPTIONS)
         self._trajectory = ca.Function(
-            "trajectory", [w, p], [ca.horzcat(*xs).T, ca.horzcat(*zs).T, ca.horzcat(*us).T, J, phi, cost, gvec]
+            "trajectory", [w, p], [ca.horzcat(*xs).T, ca.horzcat(*zs).T, ca.horzcat(*us).T, J, phi, cost, gvec,
+                                   ca.vertcat(*hard) if hard else ca.SX(0, 1)]
         )
-        self._lbx = np.tile(mdl.u_lower, Nc)
-        self._ubx = np.tile(mdl.u_upper, Nc)
+        self._lbx = np.concatenate([np.tile(mdl.u_lower, Nc), np.zeros(n_slack)])
+        self._ubx = np.concatenate([np.tile(mdl.u_upper, Nc), np.full(n_slack, np.inf)])
         self.n_params = p.size1()
 
     def pack(self, sp: StepParams) -> np.ndarray:
@@ -167,18 +187,35 @@ class OcpSolver:
             *[plans[j].ravel() for j in range(M)], active, align.ravel(), rho,
         ])
 
-    def bounds(self, sp: StepParams) -> tuple[np.ndarray, np.ndarray]:
+    def hard_bounds(self, sp: StepParams) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the hard rows: the tightened boxes [5.42] per step, then the terminal set [5.16]."""
         pb, mdl = self.problem, self.problem.model
-        rows = list(pb.constrained_states)
+        rows = self._rows
         rho_x = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x, dtype=float)
         lo = [mdl.x_lower[rows] + rho_x[k] for k in range(1, pb.Np + 1)]
         hi = [mdl.x_upper[rows] - rho_x[k] for k in range(1, pb.Np + 1)]
-        if self._n_terminal:
-            lo.append(np.full(self._n_terminal, -np.inf))
-            hi.append(np.full(self._n_terminal, pb.terminal_level))
-        if not lo:
-            return np.zeros(0), np.zeros(0)
+        lo.append(np.full(self._n_terminal, -np.inf))
+        hi.append(np.full(self._n_terminal, pb.terminal_level or 0.0))
         return np.concatenate(lo), np.concatenate(hi)
+
+    def bounds(self, sp: StepParams) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the softened rows g: upper rows (boxes, terminal set), then lower rows (boxes)."""
+        lo, hi = self.hard_bounds(sp)
+        nb = self._n_box
+        return (np.concatenate([np.full(len(hi), -np.inf), lo[:nb]]),
+                np.concatenate([hi, np.full(nb, np.inf)]))
+
+    def slacks(self, sp: StepParams, U: np.ndarray) -> np.ndarray:
+        """The smallest slacks that make decisions U feasible: each group's largest violation."""
+        p = self.pack(sp)
+        h = np.asarray(self._trajectory(np.concatenate([np.ravel(U), np.zeros(self._n_slack)]), p)[-1]).ravel()
+        lo, hi = self.hard_bounds(sp)
+        excess = np.maximum(np.maximum(lo - h, h - hi), 0.0)
+        nr = len(self._rows)
+        out = [np.max(excess[: self._n_box].reshape(-1, nr), axis=0, initial=0.0)] if nr else []
+        if self._n_terminal:
+            out.append([np.max(excess[self._n_box:], initial=0.0)])
+        return np.concatenate(out) if out else np.zeros(0)
 
     def solve(self, sp: StepParams, warm: np.ndarray | None = None) -> Solution:
         """Solve one step; ``warm`` is a (Nc, m) initial guess (e.g. the shifted last solution)."""
@@ -188,7 +225,9 @@ class OcpSolver:
         if warm is None:
             warm = np.tile(np.clip(np.zeros(mdl.m) if sp.u_ref is None else sp.u_ref, mdl.u_lower, mdl.u_upper),
                            (pb.Nc, 1))
-        w0 = np.clip(np.asarray(warm, dtype=float), mdl.u_lower, mdl.u_upper).ravel()
+        warm = np.clip(np.asarray(warm, dtype=float), mdl.u_lower, mdl.u_upper)
+        # Slacks that cover the warm start's violation: the SQP starts feasible, so its QPs are too.
+        w0 = np.concatenate([warm.ravel(), self.slacks(sp, warm)])
         t0 = time.perf_counter()
         if self.kind is SolverKind.sqp:
             res = self._solver.solve(w0, p, self._lbx, self._ubx, lbg, ubg)
@@ -203,14 +242,15 @@ class OcpSolver:
         return self._solution(w, p, lbg, ubg, ok, status, iters, solve_ms)
 
     def evaluate(self, sp: StepParams, U: np.ndarray) -> Solution:
-        """The plan, cost and constraint residual of given decisions (no optimisation)."""
+        """The plan, cost and slacks of given decisions (no optimisation)."""
         p = self.pack(sp)
         lbg, ubg = self.bounds(sp)
-        return self._solution(np.asarray(U, dtype=float).ravel(), p, lbg, ubg, True, "evaluated", 0, 0.0)
+        w = np.concatenate([np.asarray(U, dtype=float).ravel(), self.slacks(sp, U)])
+        return self._solution(w, p, lbg, ubg, True, "evaluated", 0, 0.0)
 
     def _solution(self, w, p, lbg, ubg, ok, status, iters, solve_ms) -> Solution:
         pb, mdl = self.problem, self.problem.model
-        xs, zs, us, J, phi, cost, g = (np.asarray(v) for v in self._trajectory(w, p))
+        xs, zs, us, J, phi, cost, g, _ = (np.asarray(v) for v in self._trajectory(w, p))
         g = g.ravel()
         viol = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
         u_viol = float(max(np.max(self._lbx - w, initial=0.0), np.max(w - self._ubx, initial=0.0)))
@@ -219,10 +259,12 @@ class OcpSolver:
         success = ok and finite and viol <= FEASIBILITY_TOL
         if ok and not success:
             status = f"{status} (rejected: {'non-finite' if not finite else f'violation {viol:.2e}'})"
+        nu = pb.Nc * mdl.m
         return Solution(
             success=success, status=status, iterations=iters, solve_ms=solve_ms,
-            U=w.reshape(pb.Nc, mdl.m), inputs=us, states=xs, outputs=zs,
+            U=w[:nu].reshape(pb.Nc, mdl.m), inputs=us, states=xs, outputs=zs,
             cost=float(cost.item()), J=float(J.item()), phi=float(phi.item()), max_violation=viol,
+            slack=float(np.max(w[nu:], initial=0.0)),
         )
 
 

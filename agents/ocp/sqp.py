@@ -11,7 +11,11 @@ values (floored), so the QP is convex but keeps the curvature's size, and
 accepts a step only when an Armijo decrease of the l1 merit holds.
 
 Convergence: stationarity |grad f + Jg' lam_g + lam_x|_inf <= tol_du *
-max(1, |grad f|_inf) and constraint violation <= tol_pr.
+max(1, |grad f|_inf) and constraint violation <= tol_pr. The terminal law's
+saturation [3.14] puts kinks in the cost, where the gradient no longer
+predicts the merit and the line search fails a hair from the optimum: a
+feasible iterate whose stationarity is within tol_du_kink is then accepted,
+it improved on the start by descent (docs/decisions.md D-M3).
 """
 
 from __future__ import annotations
@@ -61,6 +65,9 @@ class SqpOptions:
     # Relative stationarity: costs are O(10-1000); 1e-6 of the gradient scale
     # leaves the cost within ~1e-9 relative of a local optimum.
     tol_du: float = 1e-6
+    # Stationarity accepted where the line search stalls (at a kink) or the iterations run out:
+    # the crossing AUVs' stalls all ended below 1.6e-4 (decisions D-M3).
+    tol_du_kink: float = 1e-3
 
 
 @dataclass
@@ -150,8 +157,12 @@ class DenseSqp:
                     break
                 alpha *= 0.5
             if not accepted:
+                if viol <= opt.tol_pr and stat <= opt.tol_du_kink:
+                    return SqpResult(w, lam_g, lam_x, True, f"stalled at a kink (stationarity {stat:.1e})", it)
                 return SqpResult(w, lam_g, lam_x, False, "line search failed", it)
             w = trial
             lam_g = (1 - alpha) * lam_g + alpha * new_lam_g
             lam_x = (1 - alpha) * lam_x + alpha * new_lam_x
+        if viol <= opt.tol_pr and stat <= opt.tol_du_kink:
+            return SqpResult(w, lam_g, lam_x, True, f"maximum iterations (stationarity {stat:.1e})", opt.max_iter)
         return SqpResult(w, lam_g, lam_x, False, "maximum iterations", opt.max_iter)

@@ -160,6 +160,8 @@ def test_design_cli_json(tmp_path):
         assert key in out
     assert out["feasibility"]["holds"] is True
     assert out["online"]["steps"] == 1000 and out["online"]["violations"] == 0
+    # recursive feasibility [3.36] holds in this design: the soft constraints never needed their slack
+    assert out["online"]["slack_max"] == 0.0 and out["online"]["slack_steps"] == 0
     assert out["online"]["in_terminal_set_at_end"]
     assert len(out["rho_x"]) == 13 and out["x_mpc"]["n_sets"] == 6
     assert all((tmp_path / name).stat().st_size > 1000

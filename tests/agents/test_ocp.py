@@ -9,6 +9,7 @@ import scipy.linalg as sl
 from agents.controller import Controller, Source
 from agents.models import build_model, linear_model
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, SolverKind, StepParams
+from agents.ocp.sqp import SqpOptions
 from agents.reference import WaypointPath
 from agents.simulate import SimAgent, simulate
 
@@ -126,20 +127,38 @@ def test_head_on_potential_keeps_r_min():
     assert all(c.get("solver_failures", 0) == 0 for c in res.counts)
 
 
-def test_fallback_chain_on_infeasible_problems():
-    """x+ = x + u, |u| <= 1, x <= 1: from x = 5 no input is feasible."""
+def test_soft_constraints_give_the_least_excess_from_an_infeasible_state():
+    """x+ = x + u, |u| <= 1, x <= 1 from x = 5: no input keeps x <= 1, and x_1 >= 4 whatever u.
+    The soft OCP still solves; with the exact penalty its slack is the least possible excess,
+    3 (u_0 = -1), and it is 0 where the hard problem is feasible."""
+    mdl = linear_model(np.eye(1), np.eye(1), x_bound=1.0, u_bound=1.0)
+    pb = OcpProblem(model=mdl, Np=5, Nc=3, Q=np.eye(1), R=np.eye(1), K=[[-0.5]])
+    solver = OcpSolver(pb)
+    goal = np.zeros((6, 1))
+    sol = solver.solve(StepParams(x0=np.array([5.0]), goal=goal))
+    assert sol.success
+    assert sol.slack == pytest.approx(3.0, abs=1e-6)
+    assert sol.U[0] == pytest.approx([-1.0], abs=1e-6)
+    assert np.max(sol.states[1:, 0]) == pytest.approx(4.0, abs=1e-6)  # the box exceeded by the slack
+    inside = solver.solve(StepParams(x0=np.array([0.5]), goal=goal))
+    assert inside.success and inside.slack == 0.0 and np.max(inside.states[:, 0]) <= 1.0 + 1e-9
+
+
+def test_fallback_chain_when_the_solver_fails():
+    """A solver allowed no iteration always fails: the shifted plan for as long as it has
+    decisions left (Nc - 1 steps), the terminal law inside X_f, a safe stop outside it."""
     mdl = linear_model(np.eye(1), np.eye(1), x_bound=1.0, u_bound=1.0)
     pb = OcpProblem(model=mdl, Np=5, Nc=3, Q=np.eye(1), R=np.eye(1), terminal_level=100.0, K=[[-0.5]])
     ctl = Controller(OcpSolver(pb))
     goal = np.zeros((6, 1))
     ok = ctl.step(StepParams(x0=np.array([0.5]), goal=goal))
     assert ok.source is Source.optimal
-    # Infeasible now: the last plan, shifted, for as long as it has decisions left (Nc - 1 steps).
+    ctl.solver = OcpSolver(pb, sqp=SqpOptions(max_iter=0, tol_du_kink=0.0))
     bad = StepParams(x0=np.array([5.0]), goal=goal)
     first, second = ctl.step(bad), ctl.step(bad)
     assert first.source is second.source is Source.shifted_plan
     np.testing.assert_allclose([first.u, second.u], ok.solution.U[1:3])
-    assert first.solution.max_violation > 0  # followed although x <= 1 cannot hold from x = 5
+    assert first.solution.slack >= 3.0  # followed although x <= 1 cannot hold from x = 5
     # Then the terminal law, the state being in X_f = {(x - 5)^2 <= 100} around the goal 5 ...
     tl = ctl.step(StepParams(x0=np.array([5.0]), goal=np.full((6, 1), 5.0)))
     assert tl.source is Source.terminal_law and tl.u == pytest.approx([0.0])
