@@ -18,11 +18,13 @@ import numpy as np
 
 from agents.controller import Controller, Source
 from agents.models.base import VehicleModel
+from agents.models.registry import cruise_input
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import WaypointPath, unwrap_heading
 from bus.clock import LocalClock
-from bus.codecs import Trajectory, codec_by_id, codec_from_spec
+from bus.codecs import Trajectory, codec_by_id
+from bus.codecs.guard import CodecGuard
 from bus.messages import Control
 from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
 
@@ -41,14 +43,16 @@ class AgentConfig:
     R: np.ndarray
     S: tuple[np.ndarray, ...]  # one per neighbour, in ``neighbours`` order
     neighbours: tuple[int, ...]  # G^i: the agents i receives from
-    align: np.ndarray  # (M, nz) a^ij = slot_j - slot_i on the positions [5.95]
-    leader: int
-    slot: np.ndarray  # own formation position relative to the leader
-    reference: WaypointPath
+    leader: int | None  # None: every agent flies to its own goal
+    # Formation slots relative to the leader, of every agent by id, from each time on (reconfigurations);
+    # the alignment a^ij = slot_j - slot_i on the positions [5.95]
+    slots: tuple[tuple[float, dict[int, tuple[float, float]]], ...]
+    reference: WaypointPath | None  # own goal (the leader's reference, a goal, way-points); None: a slot
     u_cruise: np.ndarray  # trim input of the cruise speed: the terminal law's u_ref
     K: np.ndarray | None  # terminal gain on the goal error in the goal's heading frame; None: 0 (D11, D17)
     collision: CollisionSpec
     codec: str
+    xi_N: float  # compression error bound the tightening assumes [5.20]: the codec guard keeps to it
     delta_bar: float  # packets older than this are ignored [5.23]
     constraint_margin: float = 0.0  # rho_x of the online OCP at every step (decisions D15)
     constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
@@ -74,7 +78,7 @@ class Agent:
                         heading_frame=cfg.K is not None,
                         collision=cfg.collision, constrained_states=cfg.constrained_states)
         self.controller = Controller(OcpSolver(pb))
-        self.codec = codec_from_spec(cfg.codec)
+        self.codec = CodecGuard(cfg.codec, cfg.xi_N, tuple(cfg.model.position))
         self.plans: dict[int, _Known] = {}
         self.leader_plan: _Known | None = None
         self.leader_packet_plan: tuple[Plan, int, float] | None = None  # what we relay: plan, hops, offset
@@ -111,18 +115,37 @@ class Agent:
                 self.leader_plan = _Known(_trajectory(plan, offset), stamp)
                 self.leader_packet_plan = (plan, hops, offset)
 
+    def slots_at(self, t: float) -> dict[int, tuple[float, float]]:
+        """Every agent's formation slot in force at time t (the last reconfiguration before it)."""
+        return next(slots for start, slots in reversed(self.cfg.slots) if start <= t + 1e-9)
+
+    def align(self, t: float) -> np.ndarray:
+        """a^ij = slot_j - slot_i on the positions, per neighbour slot [5.95]."""
+        cfg, slots = self.cfg, self.slots_at(t)
+        a = np.zeros((len(cfg.neighbours), cfg.model.nz))
+        for k, j in enumerate(cfg.neighbours):
+            a[k, :2] = np.subtract(slots[j], slots[cfg.id])
+        return a
+
     def goal(self, t: float, z0: np.ndarray) -> np.ndarray:
         cfg = self.cfg
         times = t + cfg.model.T * np.arange(cfg.Np + 1)
-        if cfg.id == cfg.leader:
+        if cfg.reference is not None:  # the leader's reference or the agent's own goal
             g = cfg.reference(times)
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
-            g[:, :2] += cfg.slot
+            g[:, :2] += np.array([self.slots_at(tk)[cfg.id] for tk in times])
         else:  # nothing heard from the leader yet: keep going as we are
             g = constant_velocity_tail(z0, times - t)
         return unwrap_heading(g, z0[2])
+
+    def trim(self, goal: np.ndarray) -> np.ndarray:
+        """The terminal law's u_ref: the trim input of the own path's current speed (0 once it holds
+        its goal), the cruise trim for a follower."""
+        if self.cfg.reference is None:
+            return self.cfg.u_cruise
+        return cruise_input(self.cfg.model, float(np.hypot(*goal[0, 3:5])))
 
     def step(self, t: float, x: np.ndarray) -> tuple[Control, bytes]:
         """One sampling instant at (estimated) reference time t."""
@@ -137,22 +160,22 @@ class Agent:
             if known is not None and t - known.stamp <= cfg.delta_bar:
                 neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
                 active[s] = 1.0
-        sp = StepParams(x0=x, goal=self.goal(t, z0), u_ref=cfg.u_cruise,
-                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=cfg.align,
+        goal = self.goal(t, z0)
+        sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
+                        neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),
                         rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
         step = self.controller.step(sp)
         plan_z = step.solution.outputs
-        payload = self.codec.encode(times, plan_z)
-        back = self.codec.decode(payload, times, mdl.nz)(times)
-        codec_error = float(np.max(np.abs(back[:, :2] - plan_z[:, :2])))
-        plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=self.codec.codec_id,
-                    codec_param=self.codec.param, payload=payload)  # stamped with local time
+        sent = self.codec.encode(times, plan_z)  # within xi_N by construction [5.20]
+        plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=sent.codec.codec_id,
+                    codec_param=sent.codec.param, payload=sent.payload)  # stamped with local time
         relay = None
-        if cfg.id != cfg.leader and self.leader_packet_plan is not None:
+        if cfg.leader is not None and cfg.id != cfg.leader and self.leader_packet_plan is not None:
             p, hops, offset = self.leader_packet_plan
             relay = Relay(origin=cfg.leader, hops=hops, plan=p, origin_offset=offset)
         pkt = Packet(agent_id=cfg.id, seq=self.seq, plan=plan, relay=relay, offset=self.offset)
         self.seq += 1
         cost = step.solution.cost if step.source is Source.optimal else float("nan")
         return Control(step=0, u=tuple(step.u), source=str(step.source), solve_ms=step.solve_ms, cost=cost,
-                       codec_error=codec_error, offset_estimate=self.offset), encode_packet(pkt)
+                       codec_error=sent.error, offset_estimate=self.offset, slack=step.solution.slack,
+                       codec=sent.codec.spec), encode_packet(pkt)

@@ -7,9 +7,11 @@
                  previous measurement, so the agent knows what is due before it solves
                  (lockstep: deliveries are released by simulated time).
     Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error,
-                 offset_estimate]
+                 offset_estimate, slack, codec]
                  codec_error: the largest position error of the plan just sent, as decoded;
-                 offset_estimate: i's estimate of its clock offset (local - reference)
+                 offset_estimate: i's estimate of its clock offset (local - reference);
+                 slack: the largest slack of the soft state constraints in the plan followed;
+                 codec: the spec of the codec the plan was sent with (escalated by the error guard)
     Beacon       supervisor -> every agent, wall clock only, every 0.1 s of reference time:
                  [version, "b", seq, t_ref, epoch, rtf]: t_ref the reference time at sending; reference
                  time is rtf (wall seconds since epoch), which agents' emulated clocks run on
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 import msgpack
 
-VERSION = 2  # 2: the measurement no longer carries the agent's clock; beacons
+VERSION = 3  # 2: the measurement no longer carries the agent's clock; beacons. 3: slack and codec in the control
 
 
 # The source of a control an agent sends unasked: its safe stop when the supervisor fell silent.
@@ -62,6 +64,8 @@ class Control:
     cost: float
     codec_error: float = 0.0
     offset_estimate: float = 0.0
+    slack: float = 0.0
+    codec: str = ""
 
 
 def _floats(field: str, v, allow_nan: bool = False) -> tuple[float, ...]:
@@ -85,7 +89,7 @@ def encode_beacon(b: Beacon) -> bytes:
 
 def encode_control(c: Control) -> bytes:
     return msgpack.packb([VERSION, "c", c.step, [float(v) for v in c.u], c.source, float(c.solve_ms),
-                          float(c.cost), float(c.codec_error), float(c.offset_estimate)])
+                          float(c.cost), float(c.codec_error), float(c.offset_estimate), float(c.slack), c.codec])
 
 
 def _body(data: bytes, kind: str, size: int, counter: str = "step") -> list:
@@ -124,7 +128,7 @@ def decode_beacon(data: bytes) -> Beacon:
 
 
 def decode_control(data: bytes) -> Control:
-    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate = _body(data, "c", 9)
+    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate, slack, codec = _body(data, "c", 11)
     if not isinstance(source, str) or len(source) > 32:
         raise MessageError(f"source: expected a short string, got {source!r}")
     if not isinstance(solve_ms, float) or not math.isfinite(solve_ms):
@@ -135,5 +139,9 @@ def decode_control(data: bytes) -> Control:
         raise MessageError("codec_error: expected a finite number")
     if not isinstance(offset_estimate, float) or not math.isfinite(offset_estimate):
         raise MessageError("offset_estimate: expected a finite number")
+    if not isinstance(slack, float) or not math.isfinite(slack) or slack < 0:
+        raise MessageError("slack: expected a finite number >= 0")
+    if not isinstance(codec, str) or len(codec) > 16:
+        raise MessageError(f"codec: expected a short string, got {codec!r}")
     return Control(step=step, u=_floats("u", u), source=source, solve_ms=solve_ms, cost=cost, codec_error=codec_error,
-                   offset_estimate=offset_estimate)
+                   offset_estimate=offset_estimate, slack=slack, codec=codec)

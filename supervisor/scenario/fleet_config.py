@@ -28,29 +28,47 @@ def _spec(sc: FleetScenario, agent_id: int):
     raise ScenarioError(f"{sc.name}: --id {agent_id}: no such agent (ids {[a.id for a in sc.agents]})")
 
 
+def own_path(sc: FleetScenario, a) -> WaypointPath | None:
+    """The agent's own goal as a path from its start: the leader's reference, its goal or waypoints;
+    None for a follower that keeps its slot."""
+    turn = sc.reference.turn_radius if sc.reference is not None else 0.0
+    if a.own_path is None:
+        if a.role != "leader":
+            return None
+        ref = sc.reference
+        return WaypointPath(ref.waypoints, ref.speed, turn_radius=ref.turn_radius)
+    start = [float(a.x0[0]), float(a.x0[1])]
+    points = [start] + [p for p in a.own_path if p != start]
+    if len(points) < 2:
+        raise ScenarioError(f"{sc.name}: agents[{a.id}]: its goal is where it starts")
+    try:
+        return WaypointPath(points, sc.agent_speed(a), turn_radius=turn)
+    except ValueError as exc:
+        raise ScenarioError(f"{sc.name}: agents[{a.id}]: {exc}") from None
+
+
 def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> AgentConfig:
     a = _spec(sc, agent_id)
     d = sc.defaults
     model = fleet_model(sc, a)
-    nz = model.nz
     Q = np.diag(d.Q)
     neighbours = tuple(sc.receives_from()[agent_id])
-    leader = sc.leader
-    slots = {b.id: np.asarray(b.slot, dtype=float) for b in sc.agents}
-    S = [sc.cooperation_weight(agent_id)] * len(neighbours)
-    align = np.zeros((len(neighbours), nz))
-    for k, j in enumerate(neighbours):
-        align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
-    u_cruise = cruise_input(model, sc.reference.speed)
+    in_formation = {b.id: b.role == "leader" or sc.keeps_slot(b) for b in sc.agents}
+    # Cooperation [5.95] only between members of the formation: agents on their own goals keep no
+    # offsets from each other, their neighbours matter for collision avoidance only.
+    S = [sc.cooperation_weight(agent_id) if in_formation[agent_id] and in_formation[j] else np.zeros((model.nz,) * 2)
+         for j in neighbours]
+    u_cruise = cruise_input(model, sc.cruise_speed)
     R = np.diag(d.R)
     # AUV only: its state is the fleet output z, the gain's coordinates (decisions D17)
-    K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.name == "auv" else None
+    K = cruise_gain(model, sc.cruise_speed, Q, d.terminal_R_scale * R)[0] if model.name == "auv" else None
     return AgentConfig(
         id=agent_id, run=run, endpoint=endpoint, model=model, Np=a.Np or d.Np, Nc=a.Nc or d.Nc, Q=Q,
-        R=R, S=tuple(S), K=K, neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
-        reference=WaypointPath(sc.reference.waypoints, sc.reference.speed, turn_radius=sc.reference.turn_radius),
-        u_cruise=u_cruise,
+        R=R, S=tuple(S), K=K, neighbours=neighbours, leader=sc.leader,
+        slots=tuple((t, {i: tuple(v) for i, v in slots.items()}) for t, slots in sc.slot_schedule()),
+        reference=own_path(sc, a), u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
+        xi_N=sc.uncertainty.xi_N,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
         clock=LocalClock(a.clock.offset, a.clock.drift),

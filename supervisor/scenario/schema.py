@@ -148,7 +148,7 @@ class FleetAgent(_Strict):
     id: int = Field(ge=0)
     clock: ClockSpec = Field(default_factory=ClockSpec)
     role: str = Field("follower", pattern="^(leader|follower)$")
-    slot: list[float] = Field(min_length=2, max_length=2)
+    slot: list[float] | None = Field(None, min_length=2, max_length=2)  # needed unless it has its own goal
     x0: list[float]
     model: str | None = None
     params: dict = Field(default_factory=dict)
@@ -156,6 +156,41 @@ class FleetAgent(_Strict):
     T: float | None = Field(None, gt=0)
     Np: int | None = Field(None, ge=2)
     Nc: int | None = Field(None, ge=1)
+    # An own goal instead of a slot behind the leader: fly from x0 to ``goal`` and hold, or along
+    # ``waypoints`` (from x0), at ``speed`` (default: the reference's).
+    goal: list[float] | None = Field(None, min_length=2, max_length=2)
+    waypoints: list[list[float]] | None = Field(None, min_length=1)
+    speed: float | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _own_path(self):
+        if self.goal is not None and self.waypoints is not None:
+            raise ValueError("give goal or waypoints, not both")
+        if self.waypoints is not None and any(len(w) != 2 for w in self.waypoints):
+            raise ValueError("waypoints: every way-point is [x, y]")
+        if self.slot is None and self.own_path is None:
+            raise ValueError("slot: needed by an agent without its own goal or waypoints")
+        return self
+
+    @property
+    def own_path(self) -> list[list[float]] | None:
+        """The way-points of the agent's own goal after its start, or None (it keeps a slot)."""
+        return [self.goal] if self.goal is not None else self.waypoints
+
+
+class Reconfigure(_Strict):
+    """From t on, the formation's slots (relative to the leader) of the agents named, by id."""
+
+    t: float = Field(gt=0)
+    slots: dict[int, list[float]] = Field(min_length=1)
+
+    @field_validator("slots")
+    @classmethod
+    def _slots(cls, v):
+        for i, xy in v.items():
+            if len(xy) != 2:
+                raise ValueError(f"slot of agent {i}: expected [x, y], got {xy}")
+        return v
 
 
 class Reference(_Strict):
@@ -241,9 +276,10 @@ class FleetScenario(_Strict):
     duration: float = Field(gt=0)
     r_min: float = Field(gt=0)
     codec: str = "nn:8"
-    reference: Reference
+    reference: Reference | None = None  # the leader's path; needed when a leader has no own goal
     defaults: FleetDefaults
     agents: list[FleetAgent] = Field(min_length=1)
+    reconfigure: list[Reconfigure] = Field(default_factory=list)  # formation changes, by time
     graph: Graph = Field(default_factory=Graph)
     network: Network
     uncertainty: Uncertainty = Field(default_factory=Uncertainty)
@@ -257,9 +293,33 @@ class FleetScenario(_Strict):
         ids = [a.id for a in v]
         if len(set(ids)) != len(ids):
             raise ValueError(f"agent ids must be unique, got {ids}")
-        if sum(a.role == "leader" for a in v) != 1:
-            raise ValueError("exactly one agent must have role = 'leader'")
+        if sum(a.role == "leader" for a in v) > 1:
+            raise ValueError("at most one agent may have role = 'leader'")
+        if not any(a.role == "leader" for a in v):
+            keeps = [a.id for a in v if a.own_path is None]
+            if keeps:
+                raise ValueError(f"without a leader every agent needs its own goal or waypoints "
+                                 f"(agents {keeps} have none)")
         return v
+
+    @model_validator(mode="after")
+    def _paths(self):
+        for k, a in enumerate(self.agents):
+            needs_reference = a.role == "leader" and a.own_path is None
+            if needs_reference and self.reference is None:
+                raise ValueError(f"reference: the leader (agent {a.id}) has no goal, so the scenario needs one")
+            if a.own_path is not None and a.speed is None and self.reference is None:
+                raise ValueError(f"agents.{k}.speed: agent {a.id} has a goal and there is no reference speed")
+        ids = {a.id for a in self.agents}
+        for k, r in enumerate(self.reconfigure):
+            if self.leader is None:
+                raise ValueError(f"reconfigure.{k}: a formation change needs a leader")
+            unknown = sorted(set(r.slots) - ids)
+            if unknown:
+                raise ValueError(f"reconfigure.{k}.slots: unknown agent ids {unknown} (ids {sorted(ids)})")
+        if [r.t for r in self.reconfigure] != sorted(r.t for r in self.reconfigure):
+            raise ValueError("reconfigure: entries must be in order of t")
+        return self
 
     @model_validator(mode="after")
     def _faults(self):
@@ -281,9 +341,32 @@ class FleetScenario(_Strict):
         return self
 
     @property
-    def leader(self) -> int:
-        """The id of the one agent with role = "leader" (validated at load)."""
-        return next(a.id for a in self.agents if a.role == "leader")
+    def leader(self) -> int | None:
+        """The id of the agent with role = "leader", or None when every agent has its own goal."""
+        return next((a.id for a in self.agents if a.role == "leader"), None)
+
+    @property
+    def cruise_speed(self) -> float:
+        """The trim speed of the terminal law: the reference's, else the fastest own goal's."""
+        if self.reference is not None:
+            return self.reference.speed
+        return max(a.speed for a in self.agents if a.speed is not None)
+
+    def agent_speed(self, a: FleetAgent) -> float:
+        return a.speed if a.speed is not None else self.cruise_speed
+
+    def keeps_slot(self, a: FleetAgent) -> bool:
+        """A follower that flies in formation behind the leader (not on its own goal)."""
+        return a.role == "follower" and a.own_path is None
+
+    def slot_schedule(self) -> list[tuple[float, dict[int, np.ndarray]]]:
+        """The slots of every agent from each time on: the agents' own, then each reconfiguration."""
+        now = {a.id: np.asarray(a.slot or [0.0, 0.0], dtype=float) for a in self.agents}
+        out = [(0.0, dict(now))]
+        for r in self.reconfigure:
+            now.update({i: np.asarray(xy, dtype=float) for i, xy in r.slots.items()})
+            out.append((r.t, dict(now)))
+        return out
 
     @property
     def delta_bar(self) -> float:
