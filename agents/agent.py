@@ -21,11 +21,12 @@ from agents.models.base import VehicleModel
 from agents.models.registry import cruise_input
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
-from agents.reference import WaypointPath, unwrap_heading
+from agents.reference import PathClock, WaypointPath, unwrap_heading
+from agents.right_of_way import in_conflict, keep_right
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id
 from bus.codecs.guard import CodecGuard
-from bus.messages import Control
+from bus.messages import Control, Measurement, encode_control
 from bus.packet import Packet, PacketError, Plan, Relay, decode_packet, encode_packet
 
 log = logging.getLogger("dnmpc.agent")
@@ -58,12 +59,21 @@ class AgentConfig:
     constrained_states: tuple[int, ...] = ()  # rows of x with box constraints in the OCP
     silence_s: float = 30.0
     clock: LocalClock = LocalClock()  # this agent's own clock (offset, drift from reference time)
+    keep_right: float = 0.0  # goal offset to the right while in conflict (agents/right_of_way.py); 0: off
+    leash: float | None = None  # an own path waits while the vehicle is farther than this; None: never
 
 
 @dataclass
 class _Known:
     traj: Trajectory  # on reference time
     stamp: float  # reference time of its first sample (the origin's: two-hop delays add up)
+
+
+# A neighbour whose plan comes within this many R_min of ours is in conflict (agents/right_of_way.py).
+CONFLICT_REACH = 2.0
+# An agent on its own path heads straight for the path's point when farther than this (m) from it
+# at the path's end; within it, the path's end holds.
+HOME_RADIUS = 0.25
 
 
 def _trajectory(plan: Plan, offset: float) -> Trajectory:
@@ -85,6 +95,8 @@ class Agent:
         self.offset = 0.0  # estimate of (local - reference) from the beacons
         self.counts: Counter[str] = Counter()
         self.seq = 0
+        self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
+        self.last_plan: np.ndarray | None = None  # the z-plan followed at the last step
 
     def receive(self, data: bytes, now: float) -> None:
         """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
@@ -131,7 +143,15 @@ class Agent:
         cfg = self.cfg
         times = t + cfg.model.T * np.arange(cfg.Np + 1)
         if cfg.reference is not None:  # the leader's reference or the agent's own goal
-            g = cfg.reference(times)
+            path = cfg.reference
+            tau = t if self.path_clock is None else self.path_clock(t, z0[:2], path)
+            g = path(times - t + tau)
+            gap = float(np.linalg.norm(g[0, :2] - z0[:2]))
+            ended = path.remaining(tau) < HOME_RADIUS
+            if self.path_clock is not None and (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
+                # Head straight for the path's point: a vehicle without brakes or a sideways thrust
+                # cannot park beside a goal that points elsewhere (decisions D-M4).
+                g = WaypointPath([z0[:2], g[0, :2]], path.speed, arrival_rate=path.arrival_rate)(times - t)
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
@@ -147,6 +167,19 @@ class Agent:
             return self.cfg.u_cruise
         return cruise_input(self.cfg.model, float(np.hypot(*goal[0, 3:5])))
 
+    def lockstep_now(self, m: Measurement) -> float:
+        """Lockstep: the measurement is the beacon and simulated time waits, so the offset is exact."""
+        self.offset = self.cfg.clock.at(m.t_ref) - m.t_ref
+        return m.t_ref
+
+    def answer(self, m: Measurement, deliveries: list[bytes], now: float) -> tuple[bytes, bytes]:
+        """A measurement answered at ``now``: the deliveries taken, the OCP solved; the packet and
+        the control, encoded as sent."""
+        for d in deliveries:
+            self.receive(d, now)
+        control, packet = self.step(now, np.asarray(m.x))
+        return packet, encode_control(Control(**{**control.__dict__, "step": m.step}))
+
     def step(self, t: float, x: np.ndarray) -> tuple[Control, bytes]:
         """One sampling instant at (estimated) reference time t."""
         cfg = self.cfg
@@ -161,11 +194,16 @@ class Agent:
                 neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
                 active[s] = 1.0
         goal = self.goal(t, z0)
+        if cfg.keep_right and in_conflict(self.last_plan, neigh, active, tuple(mdl.position),
+                                          CONFLICT_REACH * cfg.collision.r_min):
+            goal = keep_right(goal, cfg.keep_right)
+            self.counts["keep_right"] += 1
         sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
                         neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),
                         rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
         step = self.controller.step(sp)
         plan_z = step.solution.outputs
+        self.last_plan = plan_z
         sent = self.codec.encode(times, plan_z)  # within xi_N by construction [5.20]
         plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=sent.codec.codec_id,
                     codec_param=sent.codec.param, payload=sent.payload)  # stamped with local time

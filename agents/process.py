@@ -102,23 +102,22 @@ def main(cfg: AgentConfig) -> int:
             if wall and estimator.estimate is not None:  # our clock, less the offset the beacons give
                 agent.offset = estimator.estimate
                 now = read_clock() - agent.offset
-            else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
-                agent.offset = cfg.clock.at(m.t_ref) - m.t_ref
-                now = m.t_ref
+            else:
+                now = agent.lockstep_now(m)
+            taken = []
             for _ in range(m.n_deliveries):  # lockstep: what is due is announced
                 d = deliveries.get(timeout=cfg.silence_s)
                 if d is None:
                     agent.counts["missing_deliveries"] += 1
                     break
-                agent.receive(d[1], now)
-            for d in deliveries.drain():  # wall clock: nothing is announced, take what has arrived
-                agent.receive(d[1], now)
-            control, packet = agent.step(now, np.asarray(m.x))
+                taken.append(d[1])
+            taken += [d[1] for d in deliveries.drain()]  # wall clock: nothing is announced, take what has arrived
+            packet, control = agent.answer(m, taken, now)
             if agent.seq == 1:  # `dnmpc bench agent` reads this line
                 log.info("agent %d first solve %.2f s after process start, peak RSS %.0f MB",
                          cfg.id, process_age_s(), peak_rss_mb())
             plan_pub.put(packet)
-            control_pub.put(encode_control(Control(**{**control.__dict__, "step": m.step})))
+            control_pub.put(control)
         beacons.undeclare()
         token.undeclare()
     log.info("agent %d done: %s, peak RSS %.0f MB", cfg.id, dict(agent.counts), peak_rss_mb())

@@ -15,7 +15,12 @@ import numpy as np
 
 
 class WaypointPath:
-    def __init__(self, waypoints, speed: float, t0: float = 0.0, turn_radius: float = 0.0):
+    """``arrival_rate`` k > 0 (1/s) slows the point down to the end as a vehicle coasting to rest
+    under linear drag does: speed min(speed, k * remaining length), so it arrives at rest instead
+    of stopping dead where a vehicle without brakes would overshoot (decisions D-M4)."""
+
+    def __init__(self, waypoints, speed: float, t0: float = 0.0, turn_radius: float = 0.0,
+                 arrival_rate: float | None = None):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 2 or len(wp) < 2:
             raise ValueError(f"waypoints: expected at least two (x, y) rows, got shape {wp.shape}")
@@ -27,6 +32,9 @@ class WaypointPath:
             raise ValueError(f"speed: must be positive, got {speed}")
         if not turn_radius >= 0:
             raise ValueError(f"turn_radius: must be >= 0, got {turn_radius}")
+        if arrival_rate is not None and not arrival_rate > 0:
+            raise ValueError(f"arrival_rate: must be positive, got {arrival_rate}")
+        self.arrival_rate = arrival_rate
         self.waypoints = wp
         self.speed = float(speed)
         self.t0 = float(t0)
@@ -58,11 +66,32 @@ class WaypointPath:
                 start = wp[k + 1]
         self.length = s
         self.duration = s / self.speed
+        # the arc length from which the arrival slows the point down (the whole path when short)
+        self._slow_from = self.length if arrival_rate is None else max(0.0, self.length - self.speed / arrival_rate)
+
+    def _arc_length(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length and speed at times t."""
+        tau = np.maximum(t - self.t0, 0.0)
+        s = np.minimum(self.speed * tau, self.length)
+        v = np.where(self.speed * tau < self.length, self.speed, 0.0)
+        k = self.arrival_rate
+        if k is not None:
+            t1 = self._slow_from / self.speed
+            rest0 = self.length - self._slow_from  # remaining length where slowing starts
+            late = tau > t1
+            rest = rest0 * np.exp(-k * (tau - t1))
+            s = np.where(late, self.length - rest, np.minimum(s, self._slow_from))
+            v = np.where(late, k * rest, self.speed)
+        return s, v
+
+    def remaining(self, t: float) -> float:
+        """The path length left at time t."""
+        return float(self.length - self._arc_length(np.atleast_1d(float(t)))[0][0])
 
     def __call__(self, t) -> np.ndarray:
         """Fleet coordinates at times ``t``, shape (len(t), 6); the end point is held at rest."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        s = np.clip(self.speed * (t - self.t0), 0.0, self.length)
+        s, speed = self._arc_length(t)
         starts = np.array([p[1] for p in self._pieces])
         out = np.empty((len(t), 6))
         for i, (si, k) in enumerate(zip(s, np.clip(np.searchsorted(starts, s, side="right") - 1, 0, None),
@@ -77,8 +106,7 @@ class WaypointPath:
                 r = 1.0 / abs(curvature)
                 side = np.sign(curvature)
                 pos = point - side * r * np.array([-np.sin(th), np.cos(th)])
-            moving = self.speed * (t[i] - self.t0) < self.length
-            v = self.speed if moving else 0.0
+            v = speed[i]
             out[i] = (pos[0], pos[1], th, v * np.cos(th), v * np.sin(th), v * curvature)
         return out
 
@@ -90,3 +118,34 @@ def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.nd
     th += 2 * np.pi * np.round((theta_now - th[0]) / (2 * np.pi))
     g[:, column] = th
     return g
+
+
+class PathClock:
+    """The time along an own path: reference time, unless the vehicle has fallen behind.
+
+    A path moves at its speed whatever the vehicle does; a vehicle held up by
+    its neighbours falls behind, its tracking cost grows with the gap until
+    it outweighs the collision potential and the vehicle dashes through them.
+    So the path's time is held at most ``leash`` (in distance) ahead of the
+    vehicle's progress, the time of the path point nearest to it (searched
+    forward only); when the vehicle is still farther than ``leash`` from that
+    point its goal is a straight approach to it (decisions D-M4). A vehicle that
+    keeps up within ``leash`` has its path time equal to the reference time.
+    """
+
+    SEARCH_STEP_S = 0.1
+
+    def __init__(self, leash: float):
+        if not leash > 0:
+            raise ValueError(f"leash: must be positive, got {leash}")
+        self.leash = leash
+        self.progress = 0.0  # path time of the point nearest to the vehicle
+        self.waiting = False
+
+    def __call__(self, t: float, position: np.ndarray, path: WaypointPath) -> float:
+        ahead = self.leash / path.speed
+        cand = self.progress + np.arange(0.0, 4 * ahead + self.SEARCH_STEP_S, self.SEARCH_STEP_S)
+        self.progress = float(cand[np.argmin(np.linalg.norm(path(cand)[:, :2] - position, axis=1))])
+        tau = min(t, self.progress + ahead)
+        self.waiting = bool(np.linalg.norm(path(tau)[0, :2] - position) > self.leash)
+        return tau

@@ -159,7 +159,7 @@ def design_fleet(sc, agent: int, as_json: bool, out: str) -> None:
     order, A = sc.adjacency()
     leader = sc.leader
     graph = {"strongly_connected": strongly_connected(A),
-             "spanning_tree_from_leader": has_spanning_tree(A, order.index(leader)),
+             "spanning_tree_from_leader": None if leader is None else has_spanning_tree(A, order.index(leader)),
              "receives_from": {str(k): v for k, v in sc.receives_from().items()}}
     folder = Path(out) if out else Path("runs") / sc.name / "design"
     result = {"scenario": sc.name, "delta_bar_s": sc.delta_bar, "graph": graph, "agents": reports,

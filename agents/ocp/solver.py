@@ -9,9 +9,10 @@ variables) for the dense SQP of agents/ocp/sqp.py.
 Tightened state boxes [5.42] enter through the constraint bounds (lbg/ubg),
 which CasADi takes at every call, so the tightening radii change nothing that
 is compiled. Inputs stay hard (decision bounds); the state boxes and the
-terminal set are soft: one slack per constrained state row (shared by the
-horizon) and one for the terminal set, s >= 0, relax them, and the cost pays
-an exact L1 penalty mu s (docs/decisions.md D-M2). So the NLP, and every QP of
+terminal set are soft: one slack s >= 0 per constrained row and step
+relaxes it, and the cost pays the exact L1 penalty mu sum(s) (docs/decisions.md
+D-M2; a slack shared by the horizon let the plan spend a violation the
+terminal law's tail forced anyway at every step, the first included). So the NLP, and every QP of
 the SQP started from a point whose slacks cover its violation, has a
 solution from any measured state; where the hard problem is feasible and mu
 exceeds its multipliers, the slacks are 0 at the optimum.
@@ -78,8 +79,9 @@ class OcpSolver:
         align = ca.SX.sym("align", nz, M)
         rho = ca.SX.sym("rho", Np + 1)  # rho_x,k + rho_w,k of [5.24]
         rows = list(pb.constrained_states)
-        n_slack = len(rows) + (pb.terminal_level is not None)
-        slack = ca.SX.sym("slack", n_slack)  # one per state row, then the terminal set's
+        n_terminal = (Np + 1 - Nc) if pb.terminal_level is not None else 0
+        n_slack = Np * len(rows) + n_terminal
+        slack = ca.SX.sym("slack", n_slack)  # one per hard row: the boxes step by step, then the terminal set
 
         # J = |r|^2 with r the stacked weighted residuals of [5.95].
         LQ, LR, LQf = (ca.DM(_sqrtm(a)) for a in (pb.Q, pb.R, pb.Qf))
@@ -132,22 +134,18 @@ class OcpSolver:
 
         # Hard rows h(U) kept for the residual of a plan; each is softened by its slack in g:
         # x - s <= hi and x + s >= lo for the boxes, e' Qf e - s <= a for the terminal set.
-        hard, upper, lower = [], [], []
-        s_box = slack[: len(rows)]
+        hard = []
         for k in range(1, Np + 1):  # tightened state boxes X~_l [5.42]
             if rows:
                 hard.append(xs[k][rows])
-                upper.append(xs[k][rows] - s_box)
-                lower.append(xs[k][rows] + s_box)
         if pb.terminal_level is not None:  # terminal set x~_l in X_f, k = Nc..Np [5.16]
             for k in range(Nc, Np + 1):
                 e = zs[k] - goal[:, k]
                 hard.append(e.T @ ca.DM(pb.Qf) @ e)
-                upper.append(hard[-1] - slack[-1])
-        g = upper + lower
-        self._n_box = Np * len(rows)
-        self._n_terminal = (Np + 1 - Nc) if pb.terminal_level is not None else 0
-        self._n_slack, self._rows = n_slack, rows
+        h = ca.vertcat(*hard) if hard else ca.SX(0, 1)
+        self._n_box, self._n_terminal, self._n_slack, self._rows = Np * len(rows), n_terminal, n_slack, rows
+        nb = self._n_box
+        g = [h - slack, h[:nb] + slack[:nb]]  # upper rows (boxes, terminal set), lower rows (boxes)
 
         p = ca.vertcat(x0, ca.vec(goal), u_ref, *[ca.vec(z) for z in plans], active, ca.vec(align), rho)
         w = ca.vertcat(ca.vec(U), slack)
@@ -155,12 +153,12 @@ class OcpSolver:
         nlp = {"x": w, "p": p, "f": cost, "g": gvec}
         with _stdout_to_stderr():  # qpOASES prints its licence banner on stdout when built
             if self.kind is SolverKind.sqp:
-                self._solver = DenseSqp(w, p, cost, gvec, sqp or SqpOptions())
+                self._solver = DenseSqp(w, p, cost, gvec, sqp or SqpOptions(), n_scale=Nc * m)
             else:
                 self._solver = ca.nlpsol("ocp", "ipopt", nlp, _IPOPT_OPTIONS)
         self._trajectory = ca.Function(
             "trajectory", [w, p], [ca.horzcat(*xs).T, ca.horzcat(*zs).T, ca.horzcat(*us).T, J, phi, cost, gvec,
-                                   ca.vertcat(*hard) if hard else ca.SX(0, 1)]
+                                   h]
         )
         self._lbx = np.concatenate([np.tile(mdl.u_lower, Nc), np.zeros(n_slack)])
         self._ubx = np.concatenate([np.tile(mdl.u_upper, Nc), np.full(n_slack, np.inf)])
@@ -206,16 +204,11 @@ class OcpSolver:
                 np.concatenate([hi, np.full(nb, np.inf)]))
 
     def slacks(self, sp: StepParams, U: np.ndarray) -> np.ndarray:
-        """The smallest slacks that make decisions U feasible: each group's largest violation."""
+        """The smallest slacks that make decisions U feasible: each hard row's violation."""
         p = self.pack(sp)
         h = np.asarray(self._trajectory(np.concatenate([np.ravel(U), np.zeros(self._n_slack)]), p)[-1]).ravel()
         lo, hi = self.hard_bounds(sp)
-        excess = np.maximum(np.maximum(lo - h, h - hi), 0.0)
-        nr = len(self._rows)
-        out = [np.max(excess[: self._n_box].reshape(-1, nr), axis=0, initial=0.0)] if nr else []
-        if self._n_terminal:
-            out.append([np.max(excess[self._n_box:], initial=0.0)])
-        return np.concatenate(out) if out else np.zeros(0)
+        return np.maximum(np.maximum(lo - h, h - hi), 0.0)
 
     def solve(self, sp: StepParams, warm: np.ndarray | None = None) -> Solution:
         """Solve one step; ``warm`` is a (Nc, m) initial guess (e.g. the shifted last solution)."""

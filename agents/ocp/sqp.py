@@ -11,7 +11,9 @@ values (floored), so the QP is convex but keeps the curvature's size, and
 accepts a step only when an Armijo decrease of the l1 merit holds.
 
 Convergence: stationarity |grad f + Jg' lam_g + lam_x|_inf <= tol_du *
-max(1, |grad f|_inf) and constraint violation <= tol_pr. The terminal law's
+max(1, |grad f|_inf) and constraint violation <= tol_pr, the gradient's scale
+taken over the first ``n_scale`` variables only (the inputs: a slack's
+gradient is its penalty, 1e4, whatever the point). The terminal law's
 saturation [3.14] puts kinks in the cost, where the gradient no longer
 predicts the merit and the line search fails a hair from the optimum: a
 feasible iterate whose stationarity is within tol_du_kink is then accepted,
@@ -83,9 +85,11 @@ class SqpResult:
 class DenseSqp:
     """min f(w, p) s.t. lbx <= w <= ubx, lbg <= g(w, p) <= ubg, for small dense w."""
 
-    def __init__(self, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, options: SqpOptions = SqpOptions()):
+    def __init__(self, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, options: SqpOptions = SqpOptions(),
+                 n_scale: int | None = None):
         self.options = options
         self.nw, self.ng = w.size1(), g.size1()
+        self._scale = slice(0, self.nw if n_scale is None else n_scale)
         lam_g = ca.SX.sym("lam_g", self.ng)
         lag = f + (lam_g.T @ g if self.ng else 0)
         # First derivatives and the Hessian are separate calls: the Hessian is
@@ -121,7 +125,8 @@ class DenseSqp:
             f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
             viol = self._violation(w, g, lbx, ubx, lbg, ubg)
-            stat = np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0) / max(1.0, np.max(np.abs(gf)))
+            stat = (np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0)
+                    / max(1.0, np.max(np.abs(gf[self._scale]), initial=0.0)))
             if it > 0 and viol <= opt.tol_pr and stat <= opt.tol_du:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:

@@ -8,19 +8,26 @@ from pathlib import Path
 import numpy as np
 
 from bus.codecs import codec_from_spec
+from supervisor.reports import manoeuvres
 from supervisor.runtime.recorder import read_events
 
 SETTLE_FRACTION = 0.3  # formation error "after settling": the last 70 % of the run
 
 
-def formation_errors(events: list[dict], slots: dict[int, np.ndarray], leader: int) -> np.ndarray:
-    """|p_i - (p_leader + slot_i)| per recorded state (rows) and follower (columns)."""
+def formation_errors(events: list[dict], scenario) -> np.ndarray:
+    """|p_i - (p_leader + slot_i(t))| per recorded state (rows) and slot-keeping follower (columns),
+    with the slots in force at each time (reconfigurations)."""
+    leader, schedule = scenario.leader, scenario.slot_schedule()
+    keepers = [a.id for a in scenario.agents if scenario.keeps_slot(a)]
+    if leader is None or not keepers:
+        return np.zeros((0, 0))
     rows = []
     for e in events:
         if e["ev"] != "state":
             continue
+        slots = next(s for start, s in reversed(schedule) if start <= e["t"] + 1e-9)
         x = {int(k): np.asarray(v) for k, v in e["x"].items()}
-        rows.append([np.linalg.norm(x[i][:2] - (x[leader][:2] + s)) for i, s in slots.items() if i != leader])
+        rows.append([np.linalg.norm(x[i][:2] - (x[leader][:2] + slots[i])) for i in keepers])
     return np.array(rows)
 
 
@@ -111,8 +118,7 @@ NETWORK_FAULTS = ("partition", "link_down")  # from the scenario; the rest the s
 
 def derived(out: Path, scenario, events: list[dict], process_faults: list[dict]) -> dict:
     """The summary's fields computed from the event log and the scenario (and small_gain.json)."""
-    slots = {a.id: np.asarray(a.slot, dtype=float) for a in scenario.agents}
-    fe = formation_errors(events, slots, scenario.leader)
+    fe = formation_errors(events, scenario)
     after = fe[int(SETTLE_FRACTION * len(fe)):] if len(fe) else fe
     packets = [e for e in events if e["ev"] == "packet"]
     # [5.19] per packet against the raw float64 of every plan it carries (a relayed leader plan too)
@@ -124,6 +130,10 @@ def derived(out: Path, scenario, events: list[dict], process_faults: list[dict])
                         "ratio": 1.0 - sum(e["bytes"] for e in packets) / raw if packets else None},
         "small_gain": _small_gain(events, scenario, out),
         "faults": faults(events, scenario, process_faults),
+        "goals": manoeuvres.goals(events, scenario),
+        "fallbacks": manoeuvres.fallbacks(events, scenario),
+        "slack": manoeuvres.slacks(events),
+        "codec_guard": manoeuvres.codec_guard(events, scenario),
     }
 
 

@@ -62,7 +62,7 @@ class Supervisor:
 
     def __init__(self, cfg: SupervisorConfig, session):
         self.cfg = cfg
-        self.keys = keys = RunKeys(cfg.run)
+        self.keys = RunKeys(cfg.run)
         self.ids = [p.id for p in cfg.plants]
         self.wall = cfg.clock == "wall"
         self.rec = Recorder(cfg.out / "events.jsonl")
@@ -72,13 +72,18 @@ class Supervisor:
         self.counters = Counters()
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
+        self._connect(session)
+        self.run0 = time.perf_counter()
+        self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
+
+    def _connect(self, session) -> None:
+        """The transport: Zenoh publishers and subscribers (supervisor/runtime/inprocess.py: calls)."""
+        keys = self.keys
         self.inbox = Inbox(session, keys.plans(), keys.controls())
         self.measure = {i: publisher(session, keys.measure(i)) for i in self.ids}
         self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
         self.beacon = publisher(session, keys.clock())
         self.live = Liveliness(session, keys)
-        self.run0 = time.perf_counter()
-        self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
 
     # -- faults (decisions D18) --------------------------------------------------------------------
 
@@ -155,7 +160,8 @@ class Supervisor:
         late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
         self.counters.answer(c, late, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
         self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
+                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late), slack=c.slack,
+                       codec=c.codec, codec_error=c.codec_error)
         return "control", sender
 
     def _ask(self, due: list[int], t: float, n: int) -> None:

@@ -41,8 +41,11 @@ def own_path(sc: FleetScenario, a) -> WaypointPath | None:
     points = [start] + [p for p in a.own_path if p != start]
     if len(points) < 2:
         raise ScenarioError(f"{sc.name}: agents[{a.id}]: its goal is where it starts")
+    model = fleet_model(sc, a)
+    # the AUV coasts to rest under its drag mu1 / m: its own goal slows down the same way
+    rate = model.params["mu1"] / model.params["m"] if model.name == "auv" else None
     try:
-        return WaypointPath(points, sc.agent_speed(a), turn_radius=turn)
+        return WaypointPath(points, sc.agent_speed(a), turn_radius=turn, arrival_rate=rate)
     except ValueError as exc:
         raise ScenarioError(f"{sc.name}: agents[{a.id}]: {exc}") from None
 
@@ -71,7 +74,8 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         xi_N=sc.uncertainty.xi_N,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
-        clock=LocalClock(a.clock.offset, a.clock.drift),
+        clock=LocalClock(a.clock.offset, a.clock.drift), keep_right=d.keep_right * sc.r_min,
+        leash=d.leash * sc.r_min,
     )
 
 

@@ -135,6 +135,11 @@ class FleetDefaults(_Strict):
     terminal_R_scale: float = Field(300.0, gt=0)
     small_gain_k: float = Field(5000.0, ge=0)  # k_i of [5.91]; the thesis plots k' = 5000 (Fig. 5.16)
     filter_constant: float = Field(0.95, gt=0, lt=1)
+    # Symmetric conflicts (decisions D-M4): the goal moves this many R_min to the right while a
+    # neighbour's plan comes within 2 R_min (0: the plain potential) ...
+    keep_right: float = Field(1.0, ge=0)
+    # ... and an own path waits while its vehicle is more than this many R_min behind it.
+    leash: float = Field(1.0, gt=0)
 
 
 class ClockSpec(_Strict):
