@@ -81,6 +81,27 @@ def bench_solver(
     emit(result, as_json, "\n".join(lines))
 
 
+@bench_app.command("transitions")
+def bench_transitions(
+    agents: str = typer.Option("4,8,16", "--agents", help="Fleet sizes N, comma separated."),
+    trials: int = typer.Option(20, "--trials", min=1, help="Trials K per N (antipodal and random alternately)."),
+    jobs: int = typer.Option(1, "--jobs", min=1, help="Trials run at once, each its own OS process."),
+    keep_right: float = typer.Option(1.0, "--keep-right", min=0.0, help="Goal offset in R_min; 0: plain potential."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Labelled point-to-point transitions: success rate (95 % Wilson interval) per N, separation, fallbacks."""
+    from benchmarks import transitions
+
+    try:
+        sizes = tuple(int(v) for v in agents.split(","))
+    except ValueError:
+        raise ExitError(f"--agents: expected comma-separated integers, got {agents!r}") from None
+    if any(n < 2 for n in sizes):
+        raise ExitError(f"--agents: every N must be >= 2, got {agents}")
+    result = transitions.run(sizes, trials, jobs, keep_right)
+    emit(result, as_json, transitions.table(result))
+
+
 @bench_app.command("agent")
 def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
     """Agent process start-to-first-solve time and peak memory, per codec."""

@@ -136,7 +136,7 @@ class _Fleet:
 
     def failed_agent(self) -> tuple[int, int] | None:
         for (role, i), p in self.current.items():
-            if role == "agent" and p.poll() is not None and p.pid not in self.killed:
+            if role == "agent" and p.poll() not in (None, 0) and p.pid not in self.killed:  # 0: after the stop
                 return i, p.returncode
         return None
 
