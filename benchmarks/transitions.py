@@ -170,6 +170,55 @@ def run(agents=(4, 8, 16), trials: int = 20, jobs: int = 1, keep_right: float = 
             "per_n": [aggregate(n, done[n]) for n in agents]}
 
 
+SCATTER_RADIUS = 30.0
+
+
+def scattered(seed: int, source: str = "scenarios/v5.toml") -> dict:
+    """v5 with every follower starting at a random point within SCATTER_RADIUS of its slot (all
+    starts 2 R_min apart, heading and speed of the cruise), so followers cross to their slots."""
+    from supervisor.scenario.schema import read_document
+
+    doc = read_document(source)
+    rng = np.random.default_rng([seed, 30])
+    taken = [np.asarray(a["x0"][:2]) for a in doc["agents"] if a.get("role") == "leader"]
+    agents = []
+    for a in doc["agents"]:
+        if a.get("role") == "leader":
+            agents.append(a)
+            continue
+        while True:
+            r, ang = SCATTER_RADIUS * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+            p = np.asarray(a["slot"]) + r * np.array([math.cos(ang), math.sin(ang)])
+            if all(np.linalg.norm(p - q) >= 2 * R_MIN for q in taken):
+                break
+        taken.append(p)
+        agents.append({**a, "x0": [float(p[0]), float(p[1]), *a["x0"][2:]]})
+    return {**doc, "name": f"{doc['name']}-scattered", "seed": seed, "agents": agents}
+
+
+def run_scattered(trials: int, seed0: int = 1) -> dict:
+    """Formation RMS after settling of v5 from scattered starts, one in-process run per seed."""
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="dnmpc-scattered-") as tmp:
+        for k in range(trials):
+            out = Path(tmp) / f"k{k}"
+            out.mkdir()
+            (out / "scenario.json").write_text(json.dumps(scattered(seed0 + k)))
+            subprocess.run([sys.executable, "-m", "benchmarks.transitions", str(out)], check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            s = json.loads((out / "summary.json").read_text())
+            fb = s["fallbacks"]
+            runs.append({"seed": seed0 + k, "rms_after_settle": s["formation_error"]["rms_after_settle"],
+                         "final": s["formation_error"]["final"], "min_separation": s["min_separation"],
+                         "collisions": s["collisions"], "fallbacks": sum(v["fallbacks"] for v in fb.values()),
+                         "solves": sum(v["solves"] for v in fb.values()), "slack_max": s["slack"]["max"],
+                         "codec_max_error": s["codec_guard"]["max_error_sent"],
+                         "codec_packets": s["codec_guard"]["packets_by_codec"]})
+    return {"scenario": "v5, followers within 30 m of their slots", "trials": trials,
+            "rms_after_settle": _spread([r["rms_after_settle"] for r in runs]),
+            "collisions": int(sum(r["collisions"] for r in runs)), "runs": runs}
+
+
 def table(result: dict) -> str:
     lines = []
     for r in result["per_n"]:

@@ -155,3 +155,26 @@ def test_registry_ids_unique_and_round_trip():
         ids.add(c.codec_id)
         assert codec_by_id(c.codec_id, c.param).spec == c.spec
     assert len(ids) == len(codec_names())
+
+
+@pytest.mark.parametrize("xi_N", [0.0, 1e-4, 5e-2])
+def test_guard_sends_within_xi_n_and_counts_escalations(xi_N):
+    """A trajectory that bends hard within the horizon (nn:8 errs by ~0.1 on it): every packet sent,
+    as a receiver decodes it, is within xi_N; each escalated packet is counted by the codec sent."""
+    from bus.codecs.guard import CodecGuard, ladder, position_error
+
+    t = 0.1 * np.arange(21)
+    x = np.column_stack([30 * np.cos(t), 30 * np.sin(3 * t), t, 0 * t, 0 * t, 0 * t]) + [120.0, -40.0, 0, 0, 0, 0]
+    guard = CodecGuard("nn:8", xi_N)
+    for k in range(3):
+        sent = guard.encode(t + k, x)
+        assert sent.error <= xi_N
+        assert position_error(sent.codec, sent.payload, t + k, x, (0, 1)) == sent.error  # what a receiver gets
+    assert guard.max_error <= xi_N
+    escalated = sum(guard.escalations.values())
+    base_error = position_error(guard.rungs[0], guard.rungs[0].encode(t, x), t, x, (0, 1))
+    assert (escalated > 0) == (base_error > xi_N)  # escalates exactly when the configured codec would not do
+    if xi_N == 0.0:
+        assert guard.escalations == {"raw64": 3}  # only the exact rung meets a zero bound
+    assert [c.spec for c in ladder("nn:8")] == ["nn:8", "nn:16", "f16", "raw32", "raw64"]
+    assert [c.spec for c in ladder("f16")] == ["f16", "raw32", "raw64"]

@@ -1,0 +1,57 @@
+"""Own goals and symmetric conflicts: the keep-right rule, the path clock, the arrival profile."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.reference import PathClock, WaypointPath
+from agents.right_of_way import in_conflict, keep_right
+
+
+def test_keep_right_moves_the_goal_to_the_right_of_its_heading():
+    goal = np.zeros((3, 6))
+    goal[:, 2] = [0.0, math.pi / 2, math.pi]  # east, north, west
+    moved = keep_right(goal, 5.0)
+    np.testing.assert_allclose(moved[:, :2], [[0, -5], [5, 0], [0, 5]], atol=1e-12)
+    np.testing.assert_array_equal(moved[:, 2:], goal[:, 2:])  # heading and speeds untouched
+    assert np.allclose(np.linalg.norm(moved[:, :2] - goal[:, :2], axis=1), 5.0)  # never more than offset
+
+
+def test_conflict_is_a_neighbour_plan_within_reach_at_the_same_step():
+    t = np.arange(5.0)
+    own = np.column_stack([t, 0 * t])
+    near = np.column_stack([10 - t, 0 * t + 1.0])[None]  # head-on, 1 apart sideways at t = 5
+    far = np.column_stack([t, 0 * t + 20.0])[None]
+    assert not in_conflict(own, near, np.ones(1), (0, 1), 2.2)  # closest at step 4: |(4,0)-(6,1)| = 2.24
+    assert in_conflict(own, near, np.ones(1), (0, 1), 2.5)
+    assert not in_conflict(own, far, np.ones(1), (0, 1), 10.0)
+    assert not in_conflict(own, near, np.zeros(1), (0, 1), 2.5)  # inactive (stale) neighbours do not count
+    assert not in_conflict(None, near, np.ones(1), (0, 1), 2.5)  # nothing planned yet
+
+
+def test_path_clock_keeps_reference_time_while_the_vehicle_keeps_up_and_waits_otherwise():
+    path = WaypointPath([[0, 0], [100, 0]], speed=2.0)
+    keeping, stalled = PathClock(leash=5.0), PathClock(leash=5.0)
+    for k in range(50):
+        t = 0.1 * k
+        assert keeping(t, path(t)[0, :2] - [1.0, 0.0], path) == t  # 1 m behind, within the leash
+        tau = stalled(t, np.array([3.0, 0.0]), path)  # stuck at x = 3
+    assert tau == pytest.approx(1.5 + 5.0 / 2.0)  # nearest point (t = 1.5 s) plus the leash at 2 m/s
+    assert not stalled.waiting  # 5 m ahead of the vehicle: exactly the leash, not beyond
+
+
+def test_arrival_slows_as_linear_drag_coasts_to_rest():
+    k, v, length = 0.2, 2.0, 40.0
+    path = WaypointPath([[0, 0], [length, 0]], speed=v, arrival_rate=k)
+    t1 = (length - v / k) / v  # slowing starts v / k = 10 m before the end
+    t = np.array([t1 - 1.0, t1, t1 + 5.0, t1 + 20.0])
+    z = path(t)
+    rest = (v / k) * np.exp(-k * np.maximum(t - t1, 0.0))
+    np.testing.assert_allclose(z[:, 0], [v * (t1 - 1.0), length - v / k, length - rest[2], length - rest[3]])
+    np.testing.assert_allclose(np.hypot(z[:, 3], z[:, 4]), [v, v, k * rest[2], k * rest[3]])
+    assert path.remaining(t1 + 20.0) == pytest.approx(rest[3])
+    sharp = WaypointPath([[0, 0], [length, 0]], speed=v)  # without: full speed to the end, then rest
+    np.testing.assert_allclose(sharp(t1)[0], z[1])

@@ -1,0 +1,76 @@
+"""Own goals, way-points, an optional leader and reconfigurations in fleet scenarios: validated at
+load with one line naming the field; resolved into what each agent tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.agent import Agent
+from supervisor.reports.summary import formation_errors
+from supervisor.scenario.fleet_config import agent_config
+from supervisor.scenario.schema import ScenarioError, load_fleet, read_document, validate
+
+
+def swap8() -> dict:
+    return read_document("scenarios/swap8.toml")
+
+
+def with_agent(doc: dict, k: int, **changes) -> dict:
+    agents = [dict(a) for a in doc["agents"]]
+    agents[k].update(changes)
+    for key in [key for key, v in changes.items() if v is None]:
+        del agents[k][key]
+    return {**doc, "agents": agents}
+
+
+@pytest.mark.parametrize("change,match", [
+    (lambda d: with_agent(d, 0, waypoints=[[1.0, 2.0]]), r"agents\.0: .*give goal or waypoints, not both"),
+    (lambda d: with_agent(d, 2, goal=None), r"agents\.2: .*slot: needed by an agent without its own goal"),
+    (lambda d: with_agent(d, 2, goal=None, slot=[0.0, 5.0]), r"without a leader every agent needs .*\[3\]"),
+    (lambda d: with_agent(d, 1, goal=[1.0]), r"agents\.1\.goal: .*at least 2"),
+    (lambda d: with_agent(d, 1, speed=None), r"agents\.1\.speed: agent 2 has a goal and there is no reference"),
+    (lambda d: {**d, "reconfigure": [{"t": 5.0, "slots": {"2": [0.0, 1.0]}}]}, r"reconfigure\.0: .*needs a leader"),
+])
+def test_bad_goal_fields_are_one_line_naming_the_field(change, match):
+    with pytest.raises(ScenarioError, match=match) as exc:
+        validate(change(swap8()), "swap8")
+    assert "\n" not in str(exc.value)
+
+
+def test_reconfigure_checks_ids_and_order():
+    doc = read_document("scenarios/reform.toml")
+    bad = {**doc, "reconfigure": [{"t": 20.0, "slots": {"9": [0.0, 1.0]}}]}
+    with pytest.raises(ScenarioError, match=r"reconfigure\.0\.slots: unknown agent ids \[9\]"):
+        validate(bad, "reform")
+    swapped = {**doc, "reconfigure": [{"t": 30.0, "slots": {"2": [0.0, 1.0]}}, {"t": 20.0, "slots": {"2": [1.0, 1.0]}}]}
+    with pytest.raises(ScenarioError, match="reconfigure: entries must be in order of t"):
+        validate(swapped, "reform")
+
+
+def test_own_goal_is_a_path_from_the_start_that_holds_at_the_goal():
+    sc = load_fleet("scenarios/swap8.toml")
+    for a in sc.agents:
+        cfg = agent_config(sc, a.id, "tcp/127.0.0.1:1", "r")
+        path = cfg.reference
+        np.testing.assert_allclose(path(0.0)[0, :2], a.x0[:2])
+        end = path(1e4)[0]
+        np.testing.assert_allclose(end[:2], a.goal, atol=1e-9)
+        assert np.hypot(end[3], end[4]) < 1e-9  # at rest
+        assert not any(np.any(s) for s in cfg.S)  # no formation between agents on their own goals
+
+
+def test_reconfigured_slots_move_the_goal_and_the_alignment_at_t():
+    sc = load_fleet("scenarios/reform.toml")
+    agent = Agent(agent_config(sc, 2, "tcp/127.0.0.1:1", "r"))
+    before, after = agent.slots_at(19.9), agent.slots_at(20.0)
+    np.testing.assert_allclose(before[2], [-14.489, -3.882])
+    np.testing.assert_allclose(after[2], [-10.607, 10.607])
+    # a^ij = slot_j - slot_i for the neighbours 1 and 3, before and after
+    np.testing.assert_allclose(agent.align(20.0)[:, :2], [np.subtract(after[j], after[2]) for j in (1, 3)])
+    np.testing.assert_allclose(agent.align(0.0)[:, :2], [np.subtract(before[j], before[2]) for j in (1, 3)])
+    # the formation error is measured against the slots in force at each recorded time
+    x = {str(a.id): [*np.add([100.0, 50.0], sc.slot_schedule()[1][1][a.id]), 0, 0, 0, 0] for a in sc.agents}
+    events = [{"ev": "state", "t": 10.0, "x": x}, {"ev": "state", "t": 25.0, "x": x}]
+    fe = formation_errors(events, sc)
+    assert np.all(fe[1] < 1e-9) and np.all(fe[0] > 10.0)  # in the new formation: wrong at 10 s, right at 25 s
