@@ -103,17 +103,6 @@ def verdict(s: dict) -> dict:
             "wall_time_s": s["wall_time_s"]}
 
 
-def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
-    """The 95 % Wilson score interval of a success rate."""
-    if trials == 0:
-        return 0.0, 1.0
-    p = successes / trials
-    d = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / d
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / d
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
 def _spread(v: list[float]) -> dict | None:
     v = [x for x in v if x is not None]
     if not v:
@@ -122,6 +111,8 @@ def _spread(v: list[float]) -> dict | None:
 
 
 def aggregate(n: int, trials: list[dict]) -> dict:
+    from supervisor.experiments.sweep_figures import wilson  # the sweeps' 95 % interval
+
     k = sum(t["success"] for t in trials)
     lo, hi = wilson(k, len(trials))
     return {"agents": n, "trials": len(trials), "successes": k, "success_rate": k / len(trials) if trials else None,

@@ -74,3 +74,20 @@ def test_reconfigured_slots_move_the_goal_and_the_alignment_at_t():
     events = [{"ev": "state", "t": 10.0, "x": x}, {"ev": "state", "t": 25.0, "x": x}]
     fe = formation_errors(events, sc)
     assert np.all(fe[1] < 1e-9) and np.all(fe[0] > 10.0)  # in the new formation: wrong at 10 s, right at 25 s
+
+
+@pytest.mark.parametrize("kind,n", [("antipodal", 16), ("random", 8), ("random", 16)])
+def test_transition_scenarios_are_valid_and_spaced(kind, n):
+    from benchmarks.transitions import R_MIN, scenario
+
+    doc = scenario(kind, n, seed=7)
+    sc = validate(doc, doc["name"])
+    assert sc.leader is None and len(sc.agents) == n
+    starts = np.array([a.x0[:2] for a in sc.agents])
+    goals = np.array([a.goal for a in sc.agents])
+    for pts in (starts, goals):
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(n) * 1e9
+        assert d.min() >= 2 * R_MIN
+    if kind == "antipodal":
+        np.testing.assert_allclose(goals, -starts)
+    assert len(sc.graph.undirected) == n * (n - 1) // 2  # every pair can meet
