@@ -10,6 +10,8 @@ import numpy as np
 
 # An agent has reached its goal within this distance (m), and completed when it stays there.
 GOAL_TOLERANCE = 1.0
+# A slack below this is the QP's rounding of an inactive one (2e-16 seen), not an exceeded bound.
+SLACK_ZERO = 1e-9
 
 
 def _states(events: list[dict]) -> list[tuple[float, dict[int, np.ndarray]]]:
@@ -53,7 +55,7 @@ def fallbacks(events: list[dict], scenario) -> dict:
 def slacks(events: list[dict]) -> dict:
     """The soft state constraints: the largest slack of any plan followed, and how many steps needed one."""
     s = [e.get("slack", 0.0) for e in events if e["ev"] == "control"]
-    return {"max": float(max(s, default=0.0)), "steps_with_slack": int(sum(v > 0 for v in s))}
+    return {"max": float(max(s, default=0.0)), "steps_with_slack": int(sum(v > SLACK_ZERO for v in s))}
 
 
 def codec_guard(events: list[dict], scenario) -> dict:
