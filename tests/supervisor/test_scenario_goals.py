@@ -91,3 +91,15 @@ def test_transition_scenarios_are_valid_and_spaced(kind, n):
     if kind == "antipodal":
         np.testing.assert_allclose(goals, -starts)
     assert len(sc.graph.undirected) == n * (n - 1) // 2  # every pair can meet
+
+
+def test_a_leader_on_the_reference_keeps_reference_time():
+    """Only own goals wait for their vehicle: the formation's leader tracks the reference at its
+    own time however far behind it falls (the designed formations depend on it)."""
+    sc = load_fleet("scenarios/v5.toml")
+    leader = Agent(agent_config(sc, sc.leader, "tcp/127.0.0.1:1", "r"))
+    assert leader.path_clock is None
+    z_far = np.array([-50.0, -50.0, 0.0, 0.0, 0.0, 0.0])  # far off its path
+    np.testing.assert_allclose(leader.goal(10.0, z_far), leader.cfg.reference(10.0 + 0.1 * np.arange(21)))
+    swap = load_fleet("scenarios/swap8.toml")
+    assert Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r")).path_clock is not None
