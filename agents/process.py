@@ -126,26 +126,22 @@ class _Process:
         if self.wall and self.estimator.estimate is not None:  # our clock, less the offset the beacons give
             a.offset = self.estimator.estimate
             now = self._read_clock() - a.offset
-        else:  # lockstep: the measurement is the beacon and simulated time waits, so this is exact
-            a.offset = cfg.clock.at(m.t_ref) - m.t_ref
-            now = m.t_ref
-        taken = 0
-        while taken < m.n_deliveries:  # lockstep: what is due is announced; forgeries are not counted
+        else:
+            now = a.lockstep_now(m)
+        taken: list[bytes] = []
+        while len(taken) < m.n_deliveries:  # lockstep: what is due is announced; forgeries are not counted
             d = self.deliveries.get(timeout=cfg.silence_s)
             if d is None:
                 a.counts["missing_deliveries"] += 1
                 break
             if (packet := self._delivered(d)) is not None:
-                taken += 1
-                a.receive(packet, now)
-        for d in self.deliveries.drain():  # wall clock: nothing is announced, take what has arrived
-            if (packet := self._delivered(d)) is not None:
-                a.receive(packet, now)
-        control, packet = a.step(now, np.asarray(m.x))
+                taken.append(packet)
+        taken += [p for p in map(self._delivered, self.deliveries.drain()) if p is not None]  # wall: what came
+        packet, control = a.answer(m, taken, now)
         if a.seq == 1:
             events.emit(events.FirstSolve(id=cfg.id, age_s=process_age_s(), rss_mb=peak_rss_mb()))
         self.plan_pub.put(self.sealer.seal(self.keys.plan(cfg.id), packet))
-        self._send_control(Control(**{**control.__dict__, "step": m.step}))
+        self._send_control(control)
 
     def next_measurement(self) -> Measurement | None | bool:
         """The newest valid measurement (wall clock, fallen behind: the others are skipped); None on

@@ -7,9 +7,11 @@
                  previous measurement, so the agent knows what is due before it solves
                  (lockstep: deliveries are released by simulated time).
     Control      agent i -> supervisor: [version, "c", step, u, source, solve_ms, cost, codec_error,
-                 offset_estimate, rejected]
+                 offset_estimate, slack, codec, rejected]
                  codec_error: the largest position error of the plan just sent, as decoded;
                  offset_estimate: i's estimate of its clock offset (local - reference);
+                 slack: the largest slack of the soft state constraints in the plan followed;
+                 codec: the spec of the codec the plan was sent with (escalated by the error guard);
                  rejected: how many messages i has refused so far, by kind (bus/rejections.py),
                  so that agents' refusals reach the run's summary
     Beacon       supervisor -> every agent, wall clock only, every 0.1 s of reference time:
@@ -30,7 +32,7 @@ from dataclasses import dataclass
 
 import msgpack
 
-VERSION = 3  # 2: the measurement no longer carries the agent's clock; beacons. 3: Control.rejected
+VERSION = 3  # 2: the measurement no longer carries the agent's clock; beacons. 3: the control's slack, codec, rejected
 
 
 # The source of a control an agent sends unasked: its safe stop when the supervisor fell silent.
@@ -73,6 +75,8 @@ class Control:
     cost: float
     codec_error: float = 0.0
     offset_estimate: float = 0.0
+    slack: float = 0.0
+    codec: str = ""
     rejected: tuple[tuple[str, int], ...] = ()  # (kind, count) of the messages the agent refused so far
 
 
@@ -111,7 +115,8 @@ def encode_beacon(b: Beacon) -> bytes:
 
 def encode_control(c: Control) -> bytes:
     return msgpack.packb([VERSION, "c", c.step, [float(v) for v in c.u], c.source, float(c.solve_ms),
-                          float(c.cost), float(c.codec_error), float(c.offset_estimate), dict(c.rejected)])
+                          float(c.cost), float(c.codec_error), float(c.offset_estimate), float(c.slack), c.codec,
+                          dict(c.rejected)])
 
 
 def _body(data: bytes, kind: str, size: int, counter: str = "step") -> list:
@@ -148,13 +153,18 @@ def decode_beacon(data: bytes) -> Beacon:
 
 def decode_control(data: bytes, nu: int | None = None) -> Control:
     """A control; with ``nu``, u must have the model's nu inputs."""
-    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate, rejected = _body(data, "c", 10)
+    _, _, step, u, source, solve_ms, cost, codec_error, offset_estimate, slack, codec, rejected = _body(data, "c", 12)
     if not isinstance(source, str) or len(source) > MAX_SOURCE_CHARS:
         raise MessageError(f"source: expected a string of at most {MAX_SOURCE_CHARS} characters")
+    if not isinstance(codec, str) or len(codec) > MAX_SOURCE_CHARS:
+        raise MessageError(f"codec: expected a string of at most {MAX_SOURCE_CHARS} characters")
     if not isinstance(rejected, dict) or len(rejected) > MAX_REJECTED_KINDS or not all(
             isinstance(k, str) and len(k) <= MAX_SOURCE_CHARS for k in rejected):
         raise MessageError(f"rejected: expected a map of at most {MAX_REJECTED_KINDS} kinds to counts")
+    slack = _finite("slack", slack)
+    if slack < 0:
+        raise MessageError(f"slack: expected a number >= 0, got {slack}")
     return Control(step=step, u=_floats("u", u, nu), source=source, solve_ms=_finite("solve_ms", solve_ms),
                    cost=_finite("cost", cost, nan_ok=True), codec_error=_finite("codec_error", codec_error),
-                   offset_estimate=_finite("offset_estimate", offset_estimate),
+                   offset_estimate=_finite("offset_estimate", offset_estimate), slack=slack, codec=codec,
                    rejected=tuple((k, _count(f"rejected.{k}", n, 2**63 - 1)) for k, n in sorted(rejected.items())))

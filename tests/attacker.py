@@ -41,7 +41,7 @@ def packet(agent_id: int, n: int = 6, np_: int = 21) -> bytes:
 
 
 def control(u: list[float], step: int = 0) -> bytes:
-    return msgpack.packb([3, "c", step, u, "optimal", 1.0, 0.0, 0.0, 0.0, {}])
+    return msgpack.packb([3, "c", step, u, "optimal", 1.0, 0.0, 0.0, 0.0, 0.0, "", {}])
 
 
 def measurement(x: list[float], stop: bool = False) -> bytes:

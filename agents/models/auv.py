@@ -60,4 +60,5 @@ def auv(T: float = 0.1, **params) -> VehicleModel:
         constrained=(5,),  # the turn rate; positions, heading and speeds are bounded only nominally
         trim=lambda v: np.full(2, p["mu1"] * v / 2),  # drag mu1 v balanced by the two thrusters
         state_is_output=True,
+        coast_rate=p["mu1"] / p["m"],  # xdot' = -mu1/m xdot without thrust [5.94]
     )

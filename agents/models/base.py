@@ -23,7 +23,8 @@ class VehicleModel:
     is one new module: ``constrained`` (rows of x whose boxes can become
     active in a fleet OCP), ``trim`` (speed -> the input that holds it
     straight ahead, the terminal law's u_ref, D11) and ``state_is_output``
-    (x is z itself: the heading-frame terminal gain applies, D17).
+    (x is z itself: the heading-frame terminal gain applies, D17), ``coast_rate``
+    (an own goal's path slows down as the vehicle coasts to rest, D-M4).
     """
 
     name: str
@@ -42,6 +43,7 @@ class VehicleModel:
     constrained: tuple[int, ...] = ()
     trim: Callable[[float], np.ndarray] | None = None
     state_is_output: bool = False
+    coast_rate: float | None = None  # 1/s: how fast the speed decays without thrust (linear drag); None: unknown
 
     @property
     def nz(self) -> int:

@@ -45,6 +45,33 @@ class Compression(_Part):
     max_error: float | None
 
 
+class Goals(_Part):
+    """Agents with goals of their own: distance to the last way-point (supervisor/reports/manoeuvres.py)."""
+    final: dict[str, float]
+    final_max: float
+    tolerance: float
+    completion_time_s: float | None  # from then on every such agent stays within tolerance; None: never
+    all_reached: bool
+
+
+class Fallbacks(_Part):
+    solves: int
+    fallbacks: int  # solves whose control was not the optimum
+    longest_streak_s: float
+    safe_stop_s: float
+
+
+class Slack(_Part):
+    max: float  # the largest slack of the soft state constraints in any plan followed
+    steps_with_slack: int
+
+
+class CodecGuard(_Part):
+    xi_N: float  # the compression error the tightening assumes [5.20]
+    packets_by_codec: dict[str, int]  # escalated packets among them
+    max_error_sent: float | None
+
+
 class Process(_Part):
     role: str
     id: int
@@ -148,6 +175,10 @@ class Summary(_Written):
     compression: Compression
     small_gain: dict
     faults: list[dict]
+    goals: Goals | None  # None: no agent has a goal of its own
+    fallbacks: dict[str, Fallbacks]  # by agent id
+    slack: Slack
+    codec_guard: CodecGuard
     processes: list[Process]
     network_real: NetworkReal | None = None  # a cluster run's
     cluster: ClusterInfo | None = None  # a cluster run's

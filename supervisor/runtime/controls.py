@@ -67,7 +67,8 @@ class Controls:
         self.sources.append(c.source)
         self.offset_err.append(c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
         self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
+                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late), slack=c.slack,
+                       codec=c.codec, codec_error=c.codec_error)
         return "control"
 
     def core(self) -> dict:

@@ -20,32 +20,56 @@ from supervisor.scenario.resolve import fleet_model, settings
 from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 
+def own_path(sc: FleetScenario, a) -> WaypointPath | None:
+    """The agent's own goal as a path from its start: the leader's reference, its goal or waypoints;
+    None for a follower that keeps its slot."""
+    turn = sc.reference.turn_radius if sc.reference is not None else 0.0
+    if a.own_path is None:
+        if a.role != "leader":
+            return None
+        ref = sc.reference
+        return WaypointPath(ref.waypoints, ref.speed, turn_radius=ref.turn_radius)
+    start = [float(a.x0[0]), float(a.x0[1])]
+    points = [start] + [p for p in a.own_path if p != start]
+    if len(points) < 2:
+        raise ScenarioError(f"{sc.name}: agents[{a.id}]: its goal is where it starts")
+    # the vehicle coasts to rest under its drag: its own goal slows down the same way (D-M4)
+    rate = fleet_model(sc, a.id).coast_rate
+    try:
+        return WaypointPath(points, sc.agent_speed(a), turn_radius=turn, arrival_rate=rate)
+    except ValueError as exc:
+        raise ScenarioError(f"{sc.name}: agents[{a.id}]: {exc}") from None
+
+
 def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, lease_ms: int | None = None) -> AgentConfig:
     own = settings(sc, agent_id)
     a, d = own.spec, sc.defaults
     model = fleet_model(sc, agent_id)
-    nz = model.nz
     Q = np.diag(d.Q)
     neighbours = tuple(sc.receives_from()[agent_id])
-    leader = sc.leader
-    slots = {b.id: np.asarray(b.slot, dtype=float) for b in sc.agents}
-    S = [sc.cooperation_weight(agent_id)] * len(neighbours)
-    align = np.zeros((len(neighbours), nz))
-    for k, j in enumerate(neighbours):
-        align[k, :2] = slots[j] - slots[agent_id]  # z_i - z_j + a^ij = 0 in formation [5.95]
-    u_cruise = model.cruise_input(sc.reference.speed)
+    in_formation = {b.id: b.role == "leader" or sc.keeps_slot(b) for b in sc.agents}
+    # Cooperation [5.95] only between members of the formation: agents on their own goals keep no
+    # offsets from each other, their neighbours matter for collision avoidance only.
+    S = [sc.cooperation_weight(agent_id) if in_formation[agent_id] and in_formation[j] else np.zeros((model.nz,) * 2)
+         for j in neighbours]
+    u_cruise = model.cruise_input(sc.cruise_speed)
     R = np.diag(d.R)
     # where the state is the fleet output z, the gain's coordinates (decisions D17)
-    K = cruise_gain(model, sc.reference.speed, Q, d.terminal_R_scale * R)[0] if model.state_is_output else None
+    K = cruise_gain(model, sc.cruise_speed, Q, d.terminal_R_scale * R)[0] if model.state_is_output else None
     return AgentConfig(
         id=agent_id, run=run, endpoint=endpoint, model=model, Np=own.Np, Nc=own.Nc, Q=Q,
-        R=R, S=tuple(S), K=K, neighbours=neighbours, align=align, leader=leader, slot=slots[agent_id],
-        reference=WaypointPath(sc.reference.waypoints, sc.reference.speed, turn_radius=sc.reference.turn_radius),
-        u_cruise=u_cruise,
+        R=R, S=tuple(S), K=K, neighbours=neighbours, leader=sc.leader,
+        slots=tuple((t, {i: tuple(v) for i, v in slots.items()}) for t, slots in sc.slot_schedule()),
+        reference=own_path(sc, a), u_cruise=u_cruise,
         collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
+        xi_N=sc.uncertainty.xi_N,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=model.constrained, silence_s=sc.supervisor_timeout,
-        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms,
+        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms, keep_right=d.keep_right * sc.r_min,
+        # only an agent's own goal waits for it: a leader on the scenario's reference keeps reference
+        # time, as the formation examples were designed (with it, v5's leader left its reference at the
+        # first corner and the V's RMS after settling went from 1.11 to 2.66)
+        leash=d.leash * sc.r_min if a.own_path is not None else None,
     )
 
 

@@ -99,10 +99,13 @@ def check_fleet(sc) -> None:
         _length("defaults.R", d.R, model.m, f"the inputs of {model.name}")
         if d.measurement_noise:
             _length("defaults.measurement_noise", d.measurement_noise, model.n, f"the states of {model.name}")
-    if len(sc.reference.waypoints) > MAX_WAYPOINTS:
-        raise GateError("reference.waypoints", f"{len(sc.reference.waypoints)} rows; at most {MAX_WAYPOINTS}")
-    for k, row in enumerate(sc.reference.waypoints):
-        _length(f"reference.waypoints.{k}", row, 2, "a position x, y")
+    paths = [("reference.waypoints", sc.reference.waypoints)] if sc.reference is not None else []
+    paths += [(f"agents.{k}.waypoints", a.waypoints) for k, a in enumerate(sc.agents) if a.waypoints is not None]
+    for field, rows in paths:
+        if len(rows) > MAX_WAYPOINTS:
+            raise GateError(field, f"{len(rows)} rows; at most {MAX_WAYPOINTS}")
+        for k, row in enumerate(rows):
+            _length(f"{field}.{k}", row, 2, "a position x, y")
     edges = set()
     for kind in ("undirected", "directed"):
         for k, e in enumerate(getattr(sc.graph, kind)):

@@ -92,10 +92,10 @@ def test_model_dimensions_are_checked():
     ([VERSION, "m", 1, 0.1, [0.0] * 6, 10**6, False], "n_deliveries"),
     ([VERSION, "m", 1, 0.1, [0.0] * 6, 0, 1], "stop: expected true or false"),
     ([VERSION, "m", 1, math.inf, [0.0] * 6, 0, False], "t_ref"),
-    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, math.inf, 0.0, 0.0, {}], "cost"),
-    ([VERSION, "c", 1, [0.0, 0.0], "x" * 40, 1.0, 1.0, 0.0, 0.0, {}], "source"),
-    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, 1.0, 0.0, 0.0, {"k": -1}], r"rejected\.k"),
-    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, 1.0, 0.0, 0.0, []], "rejected: expected a map"),
+    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, math.inf, 0.0, 0.0, 0.0, "", {}], "cost"),
+    ([VERSION, "c", 1, [0.0, 0.0], "x" * 40, 1.0, 1.0, 0.0, 0.0, 0.0, "", {}], "source"),
+    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, 1.0, 0.0, 0.0, 0.0, "", {"k": -1}], r"rejected\.k"),
+    ([VERSION, "c", 1, [0.0, 0.0], "optimal", 1.0, 1.0, 0.0, 0.0, 0.0, "", []], "rejected: expected a map"),
 ])
 def test_bad_fields_are_named(body, match):
     decode = DECODERS["measurement" if body[1] == "m" else "control"][1]
