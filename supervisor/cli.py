@@ -325,14 +325,16 @@ def compose_cmd(
 
 @app.command("report")
 def report_cmd(run_dir: str = typer.Argument(..., help="A run directory written by `dnmpc up`.")) -> None:
-    """Regenerate a run's summary (what derives from its event log and scenario), figures and HTML page."""
+    """Regenerate a run's event table, summary (what derives from its event log and scenario), figures and HTML page."""
     from pathlib import Path
 
+    from supervisor.reports.event_table import write_event_table
     from supervisor.reports.report import write_report
     from supervisor.reports.summary import regenerate
 
     if not (Path(run_dir) / "events.jsonl").exists():
         raise ExitError(f"{run_dir}: not a run directory (no events.jsonl)")
+    print(write_event_table(Path(run_dir)), file=sys.stderr)  # a crashed run's too: from its complete lines
     if regenerate(Path(run_dir)) is not None:
         print(Path(run_dir) / "summary.json", file=sys.stderr)
     for f in write_report(Path(run_dir)):

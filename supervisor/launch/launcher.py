@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from bus.session import free_endpoint
+from supervisor.reports.event_table import write_event_table
 from supervisor.reports.report import write_report
 
 GRACE_S = 10.0
@@ -222,7 +223,8 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
             p.returncode != 0 and p.pid not in fleet.killed for p in fleet.current.values()):
         code = 1
     _finish_summary(out, fleet, name, seed, clock)
-    if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened
+    if (out / "events.jsonl").exists():  # the table and figures even of a failed run: the log holds what happened
+        write_event_table(out)
         try:
             write_report(out)
         except ValueError as exc:

@@ -34,6 +34,7 @@ from bus.messages import (
     encode_measurement,
 )
 from bus.session import Inbox, connector, listener, open_session, publisher
+from supervisor.reports.event_table import write_event_table
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.counters import Counters, spread
@@ -253,6 +254,7 @@ def main(cfg: SupervisorConfig) -> int:
         core = Supervisor(cfg, session).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
+    write_event_table(cfg.out)
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
              s["scenario"], s["sim_time_s"], s["wall_time_s"], s["min_separation"], s["r_min"], s["collisions"],
              s["packets"])
