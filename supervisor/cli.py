@@ -280,7 +280,7 @@ def sweep_cmd(
     if collect:
         rows = sw.collect(Path(collect))
         print(f"{collect}: {len(rows)} cells, {sum(r['status'] == 'ok' for r in rows)} ok; "
-              f"table.csv, table.parquet, sweep.png", file=sys.stderr)
+              f"table.csv, table.parquet, sweep.svg, index.html", file=sys.stderr)
         return
     if scenario is None:
         raise ExitError("sweep: give a SCENARIO (or --collect DIR)")
@@ -298,7 +298,7 @@ def sweep_cmd(
         return
     rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell)
     bad = [r for r in rows if r["status"] != "ok"]
-    print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/sweep.png",
+    print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/index.html",
           file=sys.stderr)
     if bad:
         raise typer.Exit(1)

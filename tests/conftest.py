@@ -2,15 +2,41 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from bus.session import free_endpoint
+
+CHROMIUM = "/usr/bin/chromium"
 
 
 @pytest.fixture
 def endpoint() -> str:
     """A loopback endpoint on a port the OS just handed out, so parallel tests never collide."""
     return free_endpoint()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Debian's chromium, headless, driven by playwright (which never downloads a browser of its own)."""
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"{CHROMIUM} missing: `apt-get install chromium` (.ci/run does it)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])  # root in CI: no sandbox
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="session")
+def triangle_sweep(tmp_path_factory):
+    """A one-cell sweep of the triangle's first 3 s, seed 1: `dnmpc up` in its own process."""
+    import dnmpc
+
+    out = tmp_path_factory.mktemp("sweep") / "sweep"
+    return out, dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
 
 
 @pytest.fixture(scope="session")

@@ -55,8 +55,8 @@ def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
     assert s["small_gain"]["leader_holds"] == (min(lead) > 0)
     assert all(np.diff(v["t"]).min() > 0 for v in margins.values() if len(v["t"]) > 1)  # one per instant
     for name in ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain"):
-        assert (out / f"{name}.png").stat().st_size > 10_000, name
-    assert "small_gain.png" in (out / "index.html").read_text()
+        assert (out / f"{name}.svg").stat().st_size > 10_000, name
+    assert 'data-figure="small_gain"' in (out / "index.html").read_text()
 
 
 def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_run, tmp_path):
@@ -67,7 +67,7 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
     spoiled = {**s, "formation_error": None, "small_gain": None, "compression": {"max_error": 0.5}, "faults": []}
     (copy / "summary.json").write_text(json.dumps(spoiled))
     (copy / "small_gain.json").unlink()
-    (copy / "small_gain.png").unlink()
+    (copy / "small_gain.svg").unlink()
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "report", str(copy)], capture_output=True, text=True,
                        timeout=RUN_TIMEOUT_S)
     assert r.returncode == 0, r.stderr
@@ -75,7 +75,7 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
     for key in ("formation_error", "small_gain", "faults"):
         assert again[key] == s[key], key
     assert again["compression"] == {**s["compression"], "max_error": 0.5}  # the supervisor's count is kept
-    assert again["packets"] == s["packets"] and (copy / "small_gain.png").exists()
+    assert again["packets"] == s["packets"] and (copy / "small_gain.svg").exists()
 
 
 def test_summary_contract_and_processes(v5_run):

@@ -241,7 +241,7 @@ def sweep(source: str, params: list[Param], seeds: list[int], out: Path, jobs: i
 
 
 def collect(out: Path) -> list[dict]:
-    """Merge every cell under ``out`` into table.csv, table.parquet and sweep.png."""
+    """Merge every cell under ``out`` into table.csv, table.parquet, sweep.svg and the page index.html."""
     grid_path = out / "grid.json"
     if not grid_path.exists():
         raise SweepError(f"{out}: not a sweep directory (no grid.json)")
@@ -264,6 +264,8 @@ def collect(out: Path) -> list[dict]:
         columns[k] = [None if v is None else float(v) if numeric else str(v) for v in col]
     pq.write_table(pa.table(columns), out / "table.parquet")
     from supervisor.experiments.sweep_figures import plot_sweep
+    from supervisor.reports.page import sweep_page
 
-    plot_sweep(rows, [p["key"] for p in grid["params"]], out / "sweep.png")
+    figure = plot_sweep(rows, [p["key"] for p in grid["params"]], out / "sweep.svg")
+    (out / "index.html").write_text(sweep_page(grid, rows, [figure]))
     return rows

@@ -23,6 +23,7 @@ from supervisor.reports.event_table import write_event_table
 from supervisor.reports.report import write_report
 
 GRACE_S = 10.0
+MEMORY_EVERY_S = 0.25  # wall seconds between samples of the processes' peak memory
 _PROGRESS = re.compile(r"progress t ([\d.]+) / ([\d.]+) s  real-time factor ([\d.]+)  min separation ([\d.]+|inf)"
                        r"  packets lost (\d+) / (\d+)")
 
@@ -89,6 +90,7 @@ class _Fleet:
         self.safe_stops: list[dict] = []  # agents that said the supervisor fell silent
         self.supervisor_killed = False
         self.last_t = 0.0  # the latest simulated time the supervisor reported
+        self.peak_kb: dict[int, int] = {}  # pid -> peak resident memory seen (sample_memory)
         for key in roles:
             self.start(key)
 
@@ -155,8 +157,21 @@ class _Fleet:
         for t in self.threads:
             t.join(timeout=2)
 
+    def sample_memory(self) -> None:
+        """Each running process's peak resident memory so far (VmHWM; Linux /proc, else nothing)."""
+        for p in self.current.values():
+            try:
+                status = Path(f"/proc/{p.pid}/status").read_text()
+            except OSError:
+                continue
+            m = re.search(r"^VmHWM:\s+(\d+) kB", status, re.M)
+            if m:
+                self.peak_kb[p.pid] = max(self.peak_kb.get(p.pid, 0), int(m.group(1)))
+
     def processes(self) -> list[dict]:
-        return [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode} for r, i, p in self.started]
+        return [{"role": r, "id": i, "pid": p.pid, "exit_code": p.returncode,
+                 "peak_rss_mb": self.peak_kb[p.pid] / 1024 if p.pid in self.peak_kb else None}
+                for r, i, p in self.started]
 
     def merged_faults(self, faults: list[dict]) -> list[dict]:
         """The supervisor's fault records with the pids the launcher killed and started, and the
@@ -190,6 +205,7 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
     sup = fleet.current[("supervisor", 0)]
     code = 0
     try:
+        next_sample = 0.0
         while sup.poll() is None:
             fleet.act()
             dead = fleet.failed_agent()
@@ -198,6 +214,9 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
                 sys.stderr.write(f"dnmpc up: agent {i} exited with code {rc}; stopping the run\n")
                 code = 1
                 break
+            if time.monotonic() >= next_sample:
+                fleet.sample_memory()
+                next_sample = time.monotonic() + MEMORY_EVERY_S
             time.sleep(0.02)
         if fleet.supervisor_killed:  # scheduled: give the agents their timeout to fall back and say so
             sup.wait()

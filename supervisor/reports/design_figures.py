@@ -97,9 +97,10 @@ def write_figures(d, inp, online_res, out: Path) -> list[Path]:
 
 
 def save(fig, path: Path) -> Path:
-    """Write a figure as PNG and free it (shared by the design and run reports)."""
+    """Write a figure (PNG or SVG by the path's suffix) and free it (shared by the design and run reports)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with plt.rc_context({"svg.fonttype": "none"}):  # SVG text stays text: smaller, searchable
+        fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 

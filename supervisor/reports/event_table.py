@@ -23,6 +23,7 @@ kind has no such field):
     solve_ms  float64  ms     control: the agent's solve time
     cost      float64         control: the OCP's cost V (null: no cost, e.g. a safe stop)
     late      bool            control: arrived after the agent's next sampling instant
+    codec_error float64 m     control: largest position error of the plan just sent, as decoded
     action    string          fault: kill_agent, restart_agent, agent_lost, stall_supervisor, ...
     seconds   float64  s      fault: a supervisor stall's wall seconds
     extra     string          JSON of any other field (event kinds and fields added later), or null
@@ -46,7 +47,8 @@ SCHEMA = pa.schema([
     ("src", pa.int64()), ("dst", pa.int64()), ("fate", pa.string()), ("delay", pa.float64()),
     ("bytes", pa.int64()), ("plans", pa.int64()), ("np", pa.int64()), ("n", pa.int64()),
     ("u", pa.list_(pa.float64())), ("source", pa.string()), ("solve_ms", pa.float64()), ("cost", pa.float64()),
-    ("late", pa.bool_()), ("action", pa.string()), ("seconds", pa.float64()), ("extra", pa.string()),
+    ("late", pa.bool_()), ("codec_error", pa.float64()), ("action", pa.string()), ("seconds", pa.float64()),
+    ("extra", pa.string()),
 ])
 FILE = "events.parquet"
 _TYPED = set(SCHEMA.names) - {"extra"}

@@ -4,7 +4,8 @@
               recorded instant and agent; states by position in the AUV's layout (D4), NaN past
               a model's own state size (a unicycle has x, y, theta)
     packets   t (s), src, dst, fate, delay (s), bytes, plans, np, n: one row per plan per directed link
-    controls  t (s), id, u0, u1, ... (the input applied), source, solve_ms (ms), cost, late
+    controls  t (s), id, u0, u1, ... (the input applied), source, solve_ms (ms), cost, late,
+              codec_error (m)
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import pyarrow.compute as pc
 
 STATE_COLUMNS = ("x", "y", "theta", "xdot", "ydot", "thetadot")
 PACKET_COLUMNS = ("t", "src", "dst", "fate", "delay", "bytes", "plans", "np", "n")
-CONTROL_COLUMNS = ("t", "id", "source", "solve_ms", "cost", "late")
+CONTROL_COLUMNS = ("t", "id", "source", "solve_ms", "cost", "late", "codec_error")
 
 
 def _of(table: pa.Table, kind: str) -> pa.Table:

@@ -1,12 +1,12 @@
-"""Figures of a fleet run and an HTML page tying them together (thesis Figs 5.6-5.16).
+"""Figures of a fleet run (SVG) and the page tying them together, index.html (thesis Figs 5.6-5.16).
 
-Everything is read back from the run directory (events.jsonl, summary.json),
-so `dnmpc report RUN_DIR` regenerates it after the fact, or after a crash.
+Everything is read back from the run directory (events.jsonl, summary.json,
+the scenario copy), so `dnmpc report RUN_DIR` regenerates it after the fact,
+or after a crash.
 """
 
 from __future__ import annotations
 
-import html
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -18,7 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from supervisor.reports.design_figures import save  # noqa: E402
+from supervisor.reports.page import run_page  # noqa: E402
 from supervisor.runtime.recorder import read_events  # noqa: E402
+from supervisor.scenario.schema import FleetScenario, load_any  # noqa: E402
 
 MARK_EVERY = 10  # heading markers every 10 recorded samples, as in Fig. 5.6
 
@@ -54,7 +56,7 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.set_title("Fleet trajectory (circles: initial positions; arrows: heading)")
     ax.legend()
-    files.append(save(fig, run_dir / "trajectory.png"))
+    files.append(save(fig, run_dir / "trajectory.svg"))
 
     fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for i in ids:
@@ -68,7 +70,7 @@ def write_report(run_dir: Path) -> list[Path]:
     axs[2].set_ylabel("speed")
     axs[2].set_xlabel("t (s)")
     axs[0].legend(fontsize=7)
-    files.append(save(fig, run_dir / "states.png"))
+    files.append(save(fig, run_dir / "states.svg"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for a in range(len(ids)):
@@ -80,7 +82,7 @@ def write_report(run_dir: Path) -> list[Path]:
     ax.set_ylabel("distance")
     ax.set_title("Inter-agent distances")
     ax.legend(fontsize=7, ncol=3)
-    files.append(save(fig, run_dir / "distances.png"))
+    files.append(save(fig, run_dir / "distances.svg"))
 
     links = defaultdict(list)
     for e in events:
@@ -95,7 +97,7 @@ def write_report(run_dir: Path) -> list[Path]:
         ax.set_ylabel("delay (s)")
         ax.set_title("Per-link delays (above the threshold: lost)")
         ax.legend(fontsize=6, ncol=4)
-        files.append(save(fig, run_dir / "delays.png"))
+        files.append(save(fig, run_dir / "delays.svg"))
 
     controls, costs = defaultdict(list), defaultdict(list)
     for e in events:
@@ -115,7 +117,7 @@ def write_report(run_dir: Path) -> list[Path]:
         ax1.legend(fontsize=7)
         ax2.set_ylabel("normalised cost V/max V")
         ax2.set_xlabel("t (s)")
-        files.append(save(fig, run_dir / "controls_costs.png"))
+        files.append(save(fig, run_dir / "controls_costs.svg"))
 
     margins_path = run_dir / "small_gain.json"
     if margins_path.exists():  # V^i - max_j gamma_ij(V^j) [5.62] over time, as Fig. 5.16 for the leader
@@ -133,13 +135,14 @@ def write_report(run_dir: Path) -> list[Path]:
         ax.set_ylabel("small-gain margin")
         ax.set_title("V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0")
         ax.legend(fontsize=7)
-        files.append(save(fig, run_dir / "small_gain.png"))
+        files.append(save(fig, run_dir / "small_gain.svg"))
 
-    rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
-                   for k, v in summary.items() if k != "processes")
-    imgs = "".join(f'<figure><img src="{p.name}" width="720"><figcaption>{p.stem}</figcaption></figure>'
-                   for p in files)
-    page = (f"<!doctype html><meta charset='utf-8'><title>dnmpc run {html.escape(str(summary.get('scenario')))}"
-            f"</title><h1>Run {html.escape(str(summary.get('scenario')))}</h1><table>{rows}</table>{imgs}")
-    (run_dir / "index.html").write_text(page)
+    (run_dir / "index.html").write_text(run_page(summary, events, _formation_target(run_dir), files))
     return [*files, run_dir / "index.html"]
+
+
+def _formation_target(run_dir: Path) -> float | None:
+    """The scenario copy's formation target, or None when the run kept no fleet scenario."""
+    scen = next((run_dir / f for f in ("scenario.toml", "scenario.json") if (run_dir / f).exists()), None)
+    sc = load_any(scen) if scen is not None else None
+    return sc.formation_target if isinstance(sc, FleetScenario) else None

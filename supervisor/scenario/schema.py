@@ -240,6 +240,8 @@ class FleetScenario(_Strict):
     seed: int = 0
     duration: float = Field(gt=0)
     r_min: float = Field(gt=0)
+    # The report's pass mark for the formation error (RMS after settling, m; decisions D-V2).
+    formation_target: float = Field(1.0, gt=0)
     codec: str = "nn:8"
     reference: Reference
     defaults: FleetDefaults

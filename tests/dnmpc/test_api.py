@@ -47,11 +47,11 @@ def test_run_gives_non_empty_frames_and_four_processes(triangle_run):
     assert again.summary == r.summary and again.packets().equals(pk)
 
 
-def test_same_summary_as_dnmpc_up_with_the_same_seed(triangle_run, tmp_path):
+def test_same_summary_as_dnmpc_up_with_the_same_seed(triangle_run, triangle_sweep):
     # a one-cell sweep runs `dnmpc up` (the CLI, in its own process) on the same scenario and seed
-    table = dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=tmp_path / "sweep", jobs=1)
+    out, table = triangle_sweep
     assert len(table) == 1 and table.loc[0, "status"] == "ok"
-    cli = json.loads((tmp_path / "sweep" / "cell-0000" / "run" / "summary.json").read_text())
+    cli = json.loads((out / "cell-0000" / "run" / "summary.json").read_text())
     api = triangle_run.summary
     assert set(cli) == set(api)
     for key in set(api) - set(TIMING_FIELDS):

@@ -89,7 +89,7 @@ def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
         table = list(csv.DictReader(fh))
     assert len(table) == 2 and {float(t["network.delay.high"]) for t in table} == {0.3, 4.0}
     assert pq.read_table(out / "table.parquet").num_rows == 2
-    assert (out / "sweep.png").stat().st_size > 10_000
+    assert (out / "sweep.svg").stat().st_size > 10_000 and 'data-figure="sweep"' in (out / "index.html").read_text()
     # a different grid in the same directory is refused
     with pytest.raises(SweepError, match="different sweep"):
         sweep("scenarios/triangle.toml", [parse_param("network.delay.high=1")], [1], out, jobs=1, duration=3.0)
