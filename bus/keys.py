@@ -5,6 +5,7 @@
     dnmpc/<run>/measure/<i>     measurements of agent i's state
     dnmpc/<run>/control/<i>     controls agent i sends to the plant
     dnmpc/<run>/clock           reference-clock beacons
+    dnmpc/<run>/request/fault   live fault requests to the supervisor (the view's buttons)
     dnmpc/<run>/alive/<role>/<i>  liveliness tokens (role: agent | supervisor)
 """
 
@@ -43,6 +44,15 @@ class RunKeys:
 
     def measure(self, i: int) -> str:
         return f"{self.prefix}/measure/{self._id(i)}"
+
+    def measures(self) -> str:
+        return f"{self.prefix}/measure/*"
+
+    def deliveries(self) -> str:
+        return f"{self.prefix}/deliver/*"
+
+    def fault_requests(self) -> str:
+        return f"{self.prefix}/request/fault"
 
     def control(self, i: int) -> str:
         return f"{self.prefix}/control/{self._id(i)}"

@@ -14,6 +14,8 @@
                  [version, "b", seq, t_ref, epoch, rtf]: t_ref the reference time at sending; reference
                  time is rtf (wall seconds since epoch), which agents' emulated clocks run on
                  (bus/clock.py)
+    FaultRequest any client (the live view) -> supervisor: [version, "f", seq, action, id, to, seconds]
+                 a fault to inject now through the supervisor's fault machinery (REQUEST_ACTIONS)
 
 Decoding raises only MessageError, naming the field at fault.
 """
@@ -81,6 +83,36 @@ def encode_measurement(m: Measurement) -> bytes:
 
 def encode_beacon(b: Beacon) -> bytes:
     return msgpack.packb([VERSION, "b", b.seq, float(b.t_ref), float(b.epoch), float(b.rtf)])
+
+
+# What a live request may ask: kill or restart agent id, cut the link id -> to, partition (agent id
+# apart from every other) for ``seconds`` of simulated time, stall the supervisor ``seconds`` wall seconds.
+REQUEST_ACTIONS = ("kill_agent", "restart_agent", "cut_link", "partition", "stall_supervisor")
+
+
+@dataclass(frozen=True)
+class FaultRequest:
+    seq: int
+    action: str
+    id: int = -1
+    to: int = -1
+    seconds: float = 0.0
+
+
+def encode_fault_request(r: FaultRequest) -> bytes:
+    return msgpack.packb([VERSION, "f", r.seq, r.action, r.id, r.to, float(r.seconds)])
+
+
+def decode_fault_request(data: bytes) -> FaultRequest:
+    _, _, seq, action, i, to, seconds = _body(data, "f", 7, counter="seq")
+    if action not in REQUEST_ACTIONS:
+        raise MessageError(f"action: {action!r} not in {REQUEST_ACTIONS}")
+    for name, v in (("id", i), ("to", to)):
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise MessageError(f"{name}: expected an integer, got {v!r}")
+    if not isinstance(seconds, float) or not math.isfinite(seconds) or seconds < 0:
+        raise MessageError(f"seconds: expected a finite number >= 0, got {seconds!r}")
+    return FaultRequest(seq=seq, action=action, id=i, to=to, seconds=seconds)
 
 
 def encode_control(c: Control) -> bytes:

@@ -93,6 +93,19 @@ def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JS
         for r in result["runs"]))
 
 
+@bench_app.command("view")
+def bench_view(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    pairs: int = typer.Option(2, min=1, help="Runs without and with the view, alternated."),
+) -> None:
+    """What the live view costs a lockstep run: loop time with the view and a page attached, as a ratio."""
+    from benchmarks import view
+
+    r = view.run(pairs)
+    emit(r, as_json, f"loop {r['loop_s_without']:.2f} s without the view, {r['loop_s_with']:.2f} s with it: "
+                     f"x{r['slowdown_ratio']:.3f} (target <= 1.10: {'holds' if r['holds'] else 'FAILS'})")
+
+
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),
@@ -240,6 +253,7 @@ def up_cmd(
     seed: int = typer.Option(-1, "--seed", help="Seed (default: the scenario's)."),
     duration: float = typer.Option(None, "--duration", min=0.01, help="Simulated seconds."),
     out: str = typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
+    view: int = typer.Option(None, "--view", min=1, max=65535, help="Serve the live view on 127.0.0.1:PORT."),
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
     from pathlib import Path
@@ -250,10 +264,29 @@ def up_cmd(
     seed = sc.seed if seed < 0 else seed
     folder = Path(out) if out else Path("runs") / f"{sc.name}-{seed}"
     code = up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-              sc.supervisor_timeout)
+              sc.supervisor_timeout, view)
     summary = folder / "summary.json"
     if summary.exists():
         print(summary.read_text())
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command("view")
+def view_cmd(
+    connect: str = typer.Option(..., "--connect", help="A Zenoh endpoint of the run (its supervisor or router)."),
+    run: str = typer.Option(..., "--run", help="Run name (key expression prefix)."),
+    port: int = typer.Option(8050, "--port", min=1, max=65535, help="Serve the page on 127.0.0.1:PORT."),
+    scenario: str = typer.Option("", "--scenario", help="The run's scenario: R_min circles, every graph edge "
+                                 "and Delta_bar as the loss horizon (without it, edges are learnt)."),
+) -> None:
+    """The live page of a running fleet: vehicles, links, agents' status, fault buttons."""
+    from supervisor.view.fleet_state import ViewConfig
+    from supervisor.view.server import ServerConfig, main
+
+    _logging()
+    view = ViewConfig.of(run, _fleet(scenario) if scenario else None)
+    code = main(ServerConfig(view=view, endpoint=connect, port=port))
     if code:
         raise typer.Exit(code)
 

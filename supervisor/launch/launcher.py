@@ -98,7 +98,7 @@ class _Fleet:
         role, i = key
         p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              env=self.env)
-        prefix = "[supervisor]" if role == "supervisor" else f"[agent {i}]"
+        prefix = f"[agent {i}]" if role == "agent" else f"[{role}]"
         t = threading.Thread(target=self._pump, args=(p, prefix, role), daemon=True)
         t.start()
         self.current[key] = p
@@ -190,7 +190,8 @@ class _Fleet:
 
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0) -> int:
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, view: int | None = None) -> int:
+    """The run; ``view``: also serve its live page on 127.0.0.1:view (a process of its own)."""
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
@@ -200,6 +201,10 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
     roles = {("supervisor", 0): sup_cmd} | {
         ("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", endpoint, "--run", run]
         for i in agent_ids}
+    if view is not None:
+        roles[("view", 0)] = [*cli, "view", "--connect", endpoint, "--run", run, "--port", str(view),
+                              "--scenario", scenario_path]
+    sys.stderr.write(f"dnmpc up: run {run} on {endpoint}\n")  # what `dnmpc view --connect` needs
     bar = _Bar()
     fleet = _Fleet(roles, bar)
     sup = fleet.current[("supervisor", 0)]

@@ -38,13 +38,13 @@ class Faults:
         self.rejoining.pop(i, None)
         self.note(record)
 
-    def bring_up(self, i: int, t: float, action: str) -> None:
+    def bring_up(self, i: int, t: float, action: str, **mark) -> None:
         self.down.discard(i)
         self.restarting.discard(i)
-        record = {"t": t, "action": action, "id": i, "rejoin_s": None}  # rejoin_s: at its first control
+        record = {"t": t, "action": action, "id": i, "rejoin_s": None, **mark}  # rejoin_s: at its first control
         self.rejoining[i] = record
         self.log.append(record)
-        self.rec.event("fault", t=t, action=action, id=i)
+        self.rec.event("fault", t=t, action=action, id=i, **mark)
 
     def answered(self, i: int, t: float) -> None:
         """Agent i's control at t: a restarted agent's first one is its rejoining."""

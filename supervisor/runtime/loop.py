@@ -30,6 +30,7 @@ from bus.messages import (
     Measurement,
     MessageError,
     decode_control,
+    decode_fault_request,
     encode_beacon,
     encode_measurement,
 )
@@ -74,6 +75,7 @@ class Supervisor:
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
         self.inbox = Inbox(session, keys.plans(), keys.controls())
+        self.requests = Inbox(session, keys.fault_requests())  # live faults (the view's buttons)
         self.measure = {i: publisher(session, keys.measure(i)) for i in self.ids}
         self.deliver = {i: publisher(session, keys.deliver(i)) for i in self.ids}
         self.beacon = publisher(session, keys.clock())
@@ -88,29 +90,30 @@ class Supervisor:
         self.announced[i] = 0
         self.faults.take_down(i, record)
 
-    def _bring_up(self, i: int, t: float, action: str) -> None:
+    def _bring_up(self, i: int, t: float, action: str, **mark) -> None:
         self.announced[i] = 0  # it takes only what is delivered from now on
-        self.faults.bring_up(i, t, action)
+        self.faults.bring_up(i, t, action, **mark)
 
     def _lost(self, i: int, t: float) -> None:
         log.warning("supervisor: agent %d lost (liveliness) at t %.2f s", i, t)
         self._take_down(i, {"t": t, "action": "agent_lost", "id": i})
 
-    def _apply_fault(self, kind: str, f, t: float) -> None:
+    def _apply_fault(self, kind: str, f, t: float, requested: bool = False) -> None:
+        mark = {"requested": True} if requested else {}  # a live request's record says so
         if kind in ("kill", "restart"):
             log.info(FAULT_FORMAT, kind, f.id, t)  # `dnmpc up` does it
             if kind == "kill":
                 if not self.wall:
                     self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
-                self._take_down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
+                self._take_down(f.id, {"t": t, "action": "kill_agent", "id": f.id, **mark})
                 return
             self.faults.restarting.add(f.id)
             if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
                 self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
-                self._bring_up(f.id, t, "restart_agent")
+                self._bring_up(f.id, t, "restart_agent", **mark)
         elif kind == "stall_supervisor":
             log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
-            self.faults.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
+            self.faults.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds, **mark})
             time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
             self.run0 += f.seconds  # wall clock: the world paused with it, the agents' clocks too
             self.epoch += f.seconds
@@ -120,7 +123,41 @@ class Supervisor:
             self.rec.close()  # the log up to here survives
             os.kill(os.getpid(), signal.SIGKILL)
 
+    def _refusal(self, r) -> str | None:
+        """Why a live fault request cannot be carried out now, or None."""
+        if r.action == "cut_link":
+            return None if (r.id, r.to) in self.net.links else f"no link {r.id} -> {r.to}"
+        if r.action != "stall_supervisor" and r.id not in self.ids:
+            return f"no agent {r.id}"
+        if r.action in ("kill_agent", "restart_agent") and (r.id in self.faults.down) == (r.action == "kill_agent"):
+            return f"agent {r.id} is {'down' if r.id in self.faults.down else 'up'}"
+        return None
+
+    def _requested(self, t: float) -> None:
+        """Live fault requests, applied now as a scheduled fault would be; their records say requested."""
+        for _, data in self.requests.drain():
+            try:
+                r = decode_fault_request(data)
+            except MessageError as exc:
+                log.warning("supervisor: fault request rejected: %s", exc)
+                continue
+            if (why := self._refusal(r)) is not None:
+                log.warning("supervisor: fault request %s refused: %s", r.action, why)
+                continue
+            log.warning("supervisor: fault requested: %s at t %.2f s", r, t)
+            if r.action in ("cut_link", "partition"):
+                links = [(r.id, r.to)] if r.action == "cut_link" else [ln for ln in self.net.links if r.id in ln]
+                self.net.cut(links, t, t + r.seconds)
+                where = ({"from": r.id, "to": r.to} if r.action == "cut_link"
+                         else {"groups": [[r.id], [i for i in self.ids if i != r.id]]})
+                self.faults.note({"t": t, "action": "link_down" if r.action == "cut_link" else "partition",
+                                  "end": t + r.seconds, **where, "requested": True})
+            else:  # the request has the id and seconds a scheduled fault has
+                kind = {"kill_agent": "kill", "restart_agent": "restart"}.get(r.action, r.action)
+                self._apply_fault(kind, r, t, requested=True)
+
     def _faults_and_liveliness(self, t: float) -> None:
+        self._requested(t)
         for kind, f in self.faults.due(t):
             self._apply_fault(kind, f, t)
         present, down = self.live.watch(), self.faults.down
@@ -156,7 +193,7 @@ class Supervisor:
         late = (n - c.step) * h > ps.T + 1e-9  # past the agent's next sampling instant
         self.counters.answer(c, late, c.offset_estimate - (ps.clock.at(c.step * h) - c.step * h))
         self.rec.event("control", t=t, id=sender, u=list(c.u), source=c.source, solve_ms=c.solve_ms,
-                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late))
+                       cost=None if math.isnan(c.cost) else c.cost, late=bool(late), codec_error=c.codec_error)
         return "control", sender
 
     def _ask(self, due: list[int], t: float, n: int) -> None:
@@ -235,6 +272,7 @@ class Supervisor:
             self.measure[i].put(encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
+        self.requests.close()
         self.rec.event("stop", t=t_end)
         self.rec.close()
         return self._core(t_end, time.perf_counter() - wall0)

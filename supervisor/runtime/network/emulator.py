@@ -6,6 +6,7 @@ from __future__ import annotations
 import heapq
 import logging
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -19,7 +20,7 @@ log = logging.getLogger("dnmpc.supervisor")
 class Emulator:
     def __init__(self, receivers: dict[int, list[int]], links: dict[tuple[int, int], LinkModel], seed: int,
                  rec: Recorder):
-        self.receivers, self.links, self.rec = receivers, links, rec
+        self.receivers, self.links, self.rec = receivers, dict(links), rec  # a copy: live cuts change it
         # One random stream per link: the plans of one step arrive in whatever order the agents finish,
         # and a shared stream would hand out delays by that race.
         self.rng = {(a, b): np.random.default_rng([seed, 1, a, b]) for a, b in links}
@@ -50,6 +51,11 @@ class Emulator:
                 self.delays.append(delay)
                 self.seq += 1
                 heapq.heappush(self.pending, (t + delay, sender, self.seq, dst, data))  # ties: by sender
+
+    def cut(self, links: list[tuple[int, int]], start: float, end: float) -> None:
+        """Links carry nothing from start to end (a live fault): one more down interval each."""
+        for link in links:
+            self.links[link] = replace(self.links[link], down=(*self.links[link].down, (start, end)))
 
     def release(self, t: float, down: set[int]) -> Iterator[tuple[int, bytes]]:
         """Deliveries due by t, in order of release time; those due to a down agent are counted lost."""

@@ -1,0 +1,77 @@
+"""`dnmpc bench view`: what the live view costs a run.
+
+Lockstep runs of the triangle, alternately without and with `--view` and a
+websocket client pulling the view's updates as a page does, in one benchmark
+run (so both see the same load on a shared machine); each run's speed is the
+real-time factor of the supervisor's loop alone (its last progress line:
+simulated seconds over wall seconds after every agent was ready), so the
+processes' start-up does not enter. The result is the ratio of the mean
+loop times with and without the view.
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
+
+from supervisor.launch.launcher import parse_progress
+
+SCENARIO = "scenarios/triangle.toml"
+DURATION_S = 10.0
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _page(port: int, stop: threading.Event, counts: list[int]) -> None:
+    """A page's side of the websocket: take every update until the run ends."""
+    while not stop.is_set():
+        try:
+            with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=1) as ws:
+                while not stop.is_set():
+                    ws.recv(timeout=5)
+                    counts[0] += 1
+        except (OSError, TimeoutError, ConnectionClosed):
+            time.sleep(0.2)
+
+
+def run_once(view: bool, out: Path) -> dict:
+    port, stop, counts = _port(), threading.Event(), [0]
+    cmd = [sys.executable, "-m", "supervisor.cli", "up", SCENARIO, "--clock", "lockstep", "--seed", "1",
+           "--duration", str(DURATION_S), "--out", str(out)] + (["--view", str(port)] if view else [])
+    page = threading.Thread(target=_page, args=(port, stop, counts), daemon=True)
+    if view:
+        page.start()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    stop.set()
+    if r.returncode != 0:
+        raise RuntimeError(f"bench view: the run {'with' if view else 'without'} the view failed: {r.stderr[-500:]}")
+    last = [p for p in map(parse_progress, r.stderr.splitlines()) if p is not None][-1]
+    return {"view": view, "rtf": last["rtf"], "loop_s": last["t"] / last["rtf"], "updates": counts[0]}
+
+
+def run(pairs: int = 2) -> dict:
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(pairs):
+            for view in (False, True):
+                runs.append(run_once(view, Path(tmp) / f"{k}-{int(view)}"))
+    base = [r["loop_s"] for r in runs if not r["view"]]
+    viewed = [r["loop_s"] for r in runs if r["view"]]
+    ratio = float(np.mean(viewed) / np.mean(base))
+    return {"scenario": SCENARIO, "clock": "lockstep", "duration_s": DURATION_S, "pairs": pairs, "runs": runs,
+            "loop_s_without": float(np.mean(base)), "loop_s_with": float(np.mean(viewed)),
+            "slowdown_ratio": ratio, "target_ratio_max": 1.10, "holds": ratio <= 1.10,
+            "note": "runs alternated in one benchmark run on a machine shared with other work"}
