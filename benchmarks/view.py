@@ -11,7 +11,6 @@ loop times with and without the view.
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import tempfile
@@ -23,6 +22,7 @@ import numpy as np
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from bus.session import free_endpoint
 from supervisor.launch.launcher import parse_progress
 
 SCENARIO = "scenarios/triangle.toml"
@@ -30,9 +30,7 @@ DURATION_S = 10.0
 
 
 def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return int(free_endpoint().rsplit(":", 1)[1])
 
 
 def _page(port: int, stop: threading.Event, counts: list[int]) -> None:

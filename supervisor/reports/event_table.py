@@ -26,6 +26,7 @@ kind has no such field):
     codec_error float64 m     control: largest position error of the plan just sent, as decoded
     action    string          fault: kill_agent, restart_agent, agent_lost, stall_supervisor, ...
     seconds   float64  s      fault: a supervisor stall's wall seconds
+    requested bool            fault: asked live (the view's buttons), not scheduled
     extra     string          JSON of any other field (event kinds and fields added later), or null
 
 pandas, polars and duckdb read it as it is.
@@ -48,7 +49,7 @@ SCHEMA = pa.schema([
     ("bytes", pa.int64()), ("plans", pa.int64()), ("np", pa.int64()), ("n", pa.int64()),
     ("u", pa.list_(pa.float64())), ("source", pa.string()), ("solve_ms", pa.float64()), ("cost", pa.float64()),
     ("late", pa.bool_()), ("codec_error", pa.float64()), ("action", pa.string()), ("seconds", pa.float64()),
-    ("extra", pa.string()),
+    ("requested", pa.bool_()), ("extra", pa.string()),
 ])
 FILE = "events.parquet"
 _TYPED = set(SCHEMA.names) - {"extra"}

@@ -91,22 +91,26 @@ def _small_gain(events, scenario, out: Path) -> dict:
             "k": scenario.defaults.small_gain_k}
 
 
+NETWORK_FAULTS = ("partition", "link_down")  # from the scenario, or requested live
+
+
+def _lost_link(f: dict, lost: list[dict]) -> int:
+    """Packets a network fault cost: lost_link within its interval (on its link, for a link_down)."""
+    on_link = lambda e: f["action"] != "link_down" or (e["src"], e["dst"]) == (f["from"], f["to"])  # noqa: E731
+    return sum(f["t"] <= e["t"] < f["end"] and on_link(e) for e in lost)
+
+
 def faults(events: list[dict], scenario, core_faults: list[dict]) -> list[dict]:
-    """Process faults as the supervisor saw them, and the scenario's network faults with the packets
-    they cost (lost_link within each interval), by time."""
+    """Faults as the supervisor saw them (process faults, and network faults requested live), and the
+    scenario's network faults, each network fault with the packets it cost, by time."""
     lost = [e for e in events if e["ev"] == "packet" and e["fate"] == "lost_link"]
-    out = list(core_faults)
-    for p in scenario.network.partitions:
-        out.append({"t": p.start, "action": "partition", "end": p.end, "groups": p.groups,
-                    "lost_link": sum(p.start <= e["t"] < p.end for e in lost)})
-    for ln in scenario.network.links:
-        for a, b in ln.down:
-            out.append({"t": a, "action": "link_down", "end": b, "from": ln.src, "to": ln.dst,
-                        "lost_link": sum(a <= e["t"] < b and (e["src"], e["dst"]) == (ln.src, ln.dst) for e in lost)})
+    scheduled = [{"t": p.start, "action": "partition", "end": p.end, "groups": p.groups}
+                 for p in scenario.network.partitions]
+    scheduled += [{"t": a, "action": "link_down", "end": b, "from": ln.src, "to": ln.dst}
+                  for ln in scenario.network.links for a, b in ln.down]
+    out = [{**f, "lost_link": _lost_link(f, lost)} if f["action"] in NETWORK_FAULTS else f
+           for f in [*core_faults, *scheduled]]
     return sorted(out, key=lambda f: f["t"])
-
-
-NETWORK_FAULTS = ("partition", "link_down")  # from the scenario; the rest the supervisor saw
 
 
 def derived(out: Path, scenario, events: list[dict], process_faults: list[dict]) -> dict:
@@ -157,7 +161,8 @@ def regenerate(out: Path) -> dict | None:
     summary = json.loads(path.read_text())
     if summary.get("complete") is False:  # the supervisor was killed: nothing to recompute against
         return summary
-    process_faults = [f for f in summary.get("faults", []) if f["action"] not in NETWORK_FAULTS]
+    # the supervisor's records: process faults and live requests (the scenario's are derived again)
+    process_faults = [f for f in summary.get("faults", []) if f["action"] not in NETWORK_FAULTS or f.get("requested")]
     d = derived(out, load_any(scen), read_events(out / "events.jsonl"), process_faults)
     d["compression"]["max_error"] = summary.get("compression", {}).get("max_error")
     summary.update(d)

@@ -1,13 +1,12 @@
 """The live view in a real headless chromium, attached to a real run (`dnmpc up --view`): it shows
 every vehicle moving, updates at least 5 times a second, and its "kill agent 2" button kills agent 2
-through the supervisor's fault machinery, which records it in summary.faults."""
+through the supervisor's fault machinery, which records it in summary.faults (a partition too)."""
 
 from __future__ import annotations
 
 import json
 import math
 import re
-import socket
 import subprocess
 import sys
 import time
@@ -16,6 +15,7 @@ import urllib.request
 import pytest
 
 from bus.messages import FaultRequest, MessageError, decode_fault_request, encode_fault_request
+from bus.session import free_endpoint
 from supervisor.view.fleet_state import FleetState, ViewConfig
 from tests.helpers import open_page
 
@@ -25,9 +25,7 @@ MIN_UPDATES_PER_S = 5.0  # the issue's target
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return int(free_endpoint().rsplit(":", 1)[1])
 
 
 def wait_http(url: str, timeout: float) -> None:
@@ -71,7 +69,9 @@ def test_view_shows_the_fleet_moving_and_its_kill_button_kills(browser, tmp_path
         assert page.locator("g.vehicle circle.rmin").first.get_attribute("r") == "5"  # R_min of the scenario
         assert page.locator("line.edge").count() == 6  # the triangle's directed links
         page.click("text=kill agent 2")
-        page.wait_for_function("document.getElementById('log').textContent.includes('kill_agent')")
+        page.click("text=isolate agent 3 2 s")
+        page.wait_for_function("document.getElementById('log').textContent.includes('kill_agent') && "
+                               "document.getElementById('log').textContent.includes('partition')")
         assert errors == []
         output, _ = proc.communicate(timeout=RUN_TIMEOUT_S)
     finally:
@@ -84,6 +84,9 @@ def test_view_shows_the_fleet_moving_and_its_kill_button_kills(browser, tmp_path
     assert len(kills) == 1 and kills[0]["id"] == 2 and kills[0]["requested"] is True
     assert kills[0]["pid"] == agent2[0]["pid"] and agent2[0]["exit_code"] == -9  # SIGKILLed by the launcher
     assert [p["exit_code"] for p in s["processes"] if p["role"] == "view"] == [0]
+    cut = [f for f in s["faults"] if f["action"] == "partition"]
+    assert len(cut) == 1 and cut[0]["groups"] == [[3], [1, 2]] and cut[0]["end"] == pytest.approx(cut[0]["t"] + 2)
+    assert cut[0]["lost_link"] > 0  # agent 1 went on sending to 3 (2 is down)
 
 
 def test_fault_requests_are_checked_both_ways():
