@@ -25,6 +25,7 @@ bench: $(STAMP)
 	.venv/bin/dnmpc bench bus --json > benchmarks/results/bus.json
 	.venv/bin/dnmpc bench solver --json > benchmarks/results/solver.json
 	.venv/bin/dnmpc bench agent --json > benchmarks/results/agent.json
+	.venv/bin/dnmpc bench view --json > benchmarks/results/view.json
 	.venv/bin/dnmpc design scenarios/oscillator.toml --json > benchmarks/results/design_oscillator.json
 	.venv/bin/dnmpc up scenarios/triangle.toml --clock lockstep --seed 1 --out runs/bench-triangle-lockstep
 	cp runs/bench-triangle-lockstep/summary.json benchmarks/results/run_triangle_lockstep.json

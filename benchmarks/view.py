@@ -5,8 +5,10 @@ websocket client pulling the view's updates as a page does, in one benchmark
 run (so both see the same load on a shared machine); each run's speed is the
 real-time factor of the supervisor's loop alone (its last progress line:
 simulated seconds over wall seconds after every agent was ready), so the
-processes' start-up does not enter. The result is the ratio of the mean
-loop times with and without the view.
+processes' start-up does not enter. Pairs alternate their order (without
+then with, with then without) so that a drift of the machine's load
+cancels; the result is the median over pairs of the ratio of loop times
+with and without the view.
 """
 
 from __future__ import annotations
@@ -60,16 +62,17 @@ def run_once(view: bool, out: Path) -> dict:
     return {"view": view, "rtf": last["rtf"], "loop_s": last["t"] / last["rtf"], "updates": counts[0]}
 
 
-def run(pairs: int = 2) -> dict:
-    runs = []
+def run(pairs: int = 5) -> dict:
+    runs, ratios = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(pairs):
-            for view in (False, True):
-                runs.append(run_once(view, Path(tmp) / f"{k}-{int(view)}"))
-    base = [r["loop_s"] for r in runs if not r["view"]]
-    viewed = [r["loop_s"] for r in runs if r["view"]]
-    ratio = float(np.mean(viewed) / np.mean(base))
+            order = (False, True) if k % 2 == 0 else (True, False)
+            pair = {view: run_once(view, Path(tmp) / f"{k}-{int(view)}") for view in order}
+            runs += pair.values()
+            ratios.append(pair[True]["loop_s"] / pair[False]["loop_s"])
+    ratio = float(np.median(ratios))
     return {"scenario": SCENARIO, "clock": "lockstep", "duration_s": DURATION_S, "pairs": pairs, "runs": runs,
-            "loop_s_without": float(np.mean(base)), "loop_s_with": float(np.mean(viewed)),
+            "loop_s_without": float(np.median([r["loop_s"] for r in runs if not r["view"]])),
+            "loop_s_with": float(np.median([r["loop_s"] for r in runs if r["view"]])), "pair_ratios": ratios,
             "slowdown_ratio": ratio, "target_ratio_max": 1.10, "holds": ratio <= 1.10,
             "note": "runs alternated in one benchmark run on a machine shared with other work"}
