@@ -38,7 +38,9 @@ def _states(events):
 def write_report(run_dir: Path) -> list[Path]:
     run_dir = Path(run_dir)
     events = read_events(run_dir / "events.jsonl")
-    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    # a run whose supervisor died has no summary: the page says so
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {
+        "complete": False}
     t, xs = _states(events)
     if not len(t):
         raise ValueError(f"{run_dir}: the event log holds no recorded state")
@@ -137,12 +139,14 @@ def write_report(run_dir: Path) -> list[Path]:
         ax.legend(fontsize=7)
         files.append(save(fig, run_dir / "small_gain.svg"))
 
-    (run_dir / "index.html").write_text(run_page(summary, events, _formation_target(run_dir), files))
+    sc = _scenario(run_dir)
+    summary.setdefault("scenario", sc.name if sc else run_dir.name)
+    (run_dir / "index.html").write_text(run_page(summary, events, sc.formation_target if sc else None, files))
     return [*files, run_dir / "index.html"]
 
 
-def _formation_target(run_dir: Path) -> float | None:
-    """The scenario copy's formation target, or None when the run kept no fleet scenario."""
+def _scenario(run_dir: Path) -> FleetScenario | None:
+    """The run's scenario copy, or None when it kept no fleet scenario."""
     scen = next((run_dir / f for f in ("scenario.toml", "scenario.json") if (run_dir / f).exists()), None)
     sc = load_any(scen) if scen is not None else None
-    return sc.formation_target if isinstance(sc, FleetScenario) else None
+    return sc if isinstance(sc, FleetScenario) else None

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import subprocess
+import sys
 
 import pandas as pd
 import pyarrow.parquet as pq
@@ -63,3 +66,21 @@ def test_the_table_is_rebuilt_when_the_log_is_newer(tmp_path):
     later = (tmp_path / "events.parquet").stat().st_mtime + 5
     os.utime(tmp_path / "events.jsonl", (later, later))
     assert read_event_table(tmp_path).num_rows == len(EVENTS)
+
+
+def test_dnmpc_report_rebuilds_the_table_of_a_crashed_run(triangle_run, tmp_path):
+    crashed = tmp_path / "crashed"
+    shutil.copytree(triangle_run.dir, crashed)
+    for name in ("events.parquet", "summary.json"):  # a supervisor killed mid-run leaves neither
+        (crashed / name).unlink()
+    text = (crashed / "events.jsonl").read_text()
+    cut = text[: len(text) // 2]
+    (crashed / "events.jsonl").write_text(cut)  # ends inside a line
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "report", str(crashed)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    complete = cut.count("\n")
+    assert pq.read_table(crashed / "events.parquet").num_rows == complete
+    page = (crashed / "index.html").read_text()  # a page even without a summary, which says it is incomplete
+    assert "<h1>Run triangle</h1>" in page and 'data-figure="trajectory"' in page
+    assert "<td>complete</td><td>no</td>" in page
