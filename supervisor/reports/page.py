@@ -172,6 +172,17 @@ def fault_timeline(faults: list[dict], sim_time: float, ids: list) -> str:
     return "".join(parts)
 
 
+def fault_table(faults: list[dict]) -> str:
+    """Every fault record: when, what, whom, and the rest of its fields (pids, rejoin time, packets lost)."""
+    whom = lambda f: (f"agent {f['id']}" if f.get("id") is not None else  # noqa: E731
+                      f"link {f['from']} &rarr; {f['to']}" if "from" in f else
+                      html.escape(" | ".join(map(str, f["groups"]))) if "groups" in f else "supervisor")
+    shown = {"t", "action", "id", "from", "to", "groups"}
+    rows = [[fmt(f["t"], "s"), html.escape(f["action"]), whom(f),
+             html.escape(", ".join(f"{k} {v}" for k, v in f.items() if k not in shown))] for f in faults]
+    return table(["t", "fault", "where", "details"], rows) if rows else ""
+
+
 def figures(files: list[Path]) -> str:
     """SVG figure files inline (the page stays one file), each with its caption."""
     out = []
@@ -199,9 +210,17 @@ def run_page(summary: dict, events: list[dict], formation_target: float | None, 
             f"{verdicts(s, formation_target)}<h2>Summary</h2>{summary_table(s)}"
             f"<h2>Agents</h2>{agent_table(events, s)}"
             f"<h2>Faults</h2><p>{len(faults)} fault events</p>"
-            f"{fault_timeline(faults, s.get('sim_time_s') or 0.0, ids)}"
+            f"{fault_timeline(faults, s.get('sim_time_s') or 0.0, ids)}{fault_table(faults)}"
             f"<h2>Figures</h2>{figures(figure_files)}")
     return document(f"dnmpc run {s.get('scenario')}", body)
+
+
+def _separation(r: dict) -> str:
+    """A sweep cell's verdict against R_min: no sample below it."""
+    if r.get("min_separation") is None:
+        return "&ndash;"
+    ok = r["min_separation"] >= r["r_min"] and not r.get("collisions")
+    return f'<span class="{"pass" if ok else "fail"}">{"PASS" if ok else "FAIL"}</span>'
 
 
 def sweep_page(grid: dict, rows: list[dict], figure_files: list[Path]) -> str:
@@ -210,9 +229,10 @@ def sweep_page(grid: dict, rows: list[dict], figure_files: list[Path]) -> str:
             "packets.delivered", "packets.lost_threshold", "solver_failures", "wall_time_s"]
     units = {"min_separation": "m", "formation_error.rms_after_settle": "m", "wall_time_s": "s"}
     body_rows = [[html.escape(str(r.get(c))) if c in ("status", *keys) else fmt(r.get(c), units.get(c, ""))
-                  for c in cols] for r in rows]
+                  for c in cols] + [_separation(r)] for r in rows]
     ok = sum(r["status"] == "ok" for r in rows)
     body = (f"<h1>Sweep of {html.escape(str(grid['scenario']))}</h1><p class='sub'>{len(rows)} cells, {ok} ok; "
             f"parameters {html.escape(', '.join(keys))}; seeds {html.escape(str(grid['seeds']))}</p>"
-            f"<h2>Figures</h2>{figures(figure_files)}<h2>Cells</h2>{table([html.escape(c) for c in cols], body_rows)}")
+            f"<h2>Figures</h2>{figures(figure_files)}<h2>Cells</h2>"
+            f"{table([*map(html.escape, cols), 'separation'], body_rows)}")
     return document(f"dnmpc sweep {grid['scenario']}", body)

@@ -33,7 +33,10 @@ def test_sweep_page_in_chromium(browser, triangle_sweep):
     page, errors = open_page(browser, (out / "index.html").as_uri())
     assert errors == []
     assert page.locator('figure[data-figure="sweep"] svg path').count() > 10
-    assert page.locator("h2:has-text('Cells') + table tbody tr").count() == len(table)
+    rows = page.locator("h2:has-text('Cells') + table tbody tr")
+    assert rows.count() == len(table)
+    safe = table.loc[0, "min_separation"] >= table.loc[0, "r_min"] and table.loc[0, "collisions"] == 0
+    assert rows.nth(0).locator("td").last.inner_text() == ("PASS" if safe else "FAIL")
 
 
 def test_faults_on_the_timeline_by_lane_and_time():

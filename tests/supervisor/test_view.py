@@ -87,6 +87,10 @@ def test_view_shows_the_fleet_moving_and_its_kill_button_kills(browser, tmp_path
     cut = [f for f in s["faults"] if f["action"] == "partition"]
     assert len(cut) == 1 and cut[0]["groups"] == [[3], [1, 2]] and cut[0]["end"] == pytest.approx(cut[0]["t"] + 2)
     assert cut[0]["lost_link"] > 0  # agent 1 went on sending to 3 (2 is down)
+    page_text = (out / "index.html").read_text()  # the report's fault table lists both
+    kill_row = re.search(r"<td>kill_agent</td><td>agent 2</td><td>([^<]*)</td>", page_text).group(1)
+    assert f"pid {agent2[0]['pid']}" in kill_row and "requested True" in kill_row
+    assert "<td>partition</td><td>[3] | [1, 2]</td>" in page_text
 
 
 def test_fault_requests_are_checked_both_ways():
