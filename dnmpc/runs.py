@@ -70,9 +70,11 @@ def _scenario(scenario: str | Path | Scenario, overrides: dict) -> Scenario:
 
 
 def run(scenario: str | Path | Scenario, *, seed: int | None = None, duration: float | None = None,
-        clock: str = "lockstep", out: str | Path | None = None, rtf: float = 1.0, **overrides) -> Run:
+        clock: str = "lockstep", out: str | Path | None = None, rtf: float = 1.0, progress: bool = True,
+        **overrides) -> Run:
     """`dnmpc up` from Python: the supervisor and one OS process per agent, blocking until the run
-    ends; ``overrides`` are dotted scenario keys (``**{"network.delay.high": 2.0}``)."""
+    ends; ``overrides`` are dotted scenario keys (``**{"network.delay.high": 2.0}``). ``progress``:
+    the processes' output on stderr as `dnmpc up` shows it; False: into ``out``/log.txt only."""
     if clock not in CLOCKS:
         raise ValueError(f"clock: {clock!r} not in {CLOCKS}")
     sc = _scenario(scenario, overrides)
@@ -82,8 +84,9 @@ def run(scenario: str | Path | Scenario, *, seed: int | None = None, duration: f
         # an unchanged file runs as itself (the run keeps its copy); a changed one from a JSON file
         path = sc.source if isinstance(scenario, str | Path) and not overrides else str(
             sc.write(Path(tmp) / "scenario.json"))
+        folder.mkdir(parents=True, exist_ok=True)
         code = up(path, [a.id for a in sc.spec.agents], sc.name, seed, duration, folder, clock, rtf,
-                  sc.spec.supervisor_timeout)
+                  sc.spec.supervisor_timeout, log=None if progress else folder / "log.txt")
     if code:
         raise RuntimeError(f"run {sc.name} seed {seed} failed (exit code {code}); see {folder}")
     return Run(folder)

@@ -45,4 +45,5 @@ def triangle_run(tmp_path_factory):
     import dnmpc
 
     out = tmp_path_factory.mktemp("api") / "triangle"
-    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out)
+    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
+                     progress=False)

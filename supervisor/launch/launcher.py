@@ -39,11 +39,13 @@ def parse_progress(line: str) -> dict | None:
 
 
 class _Bar:
-    """A rich progress bar on a terminal; elsewhere (CI, pipes) the plain lines pass through."""
+    """A rich progress bar on a terminal; elsewhere (CI, pipes) the plain lines pass through; with
+    ``log``, every line goes to that file instead and nothing is shown (the Python API's progress=False)."""
 
-    def __init__(self):
+    def __init__(self, log: Path | None = None):
         self.progress = None
-        if sys.stderr.isatty():
+        self.out = sys.stderr if log is None else log.open("a", buffering=1)
+        if log is None and sys.stderr.isatty():
             from rich.progress import BarColumn, Progress, TextColumn
 
             self.progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
@@ -53,7 +55,7 @@ class _Bar:
 
     def show(self, prefix: str, line: str) -> None:
         if self.progress is None:
-            sys.stderr.write(f"{prefix} {line}")
+            self.out.write(f"{prefix} {line}")
             return
         p = parse_progress(line)
         if p is None:  # logs print above the bar; "[agent 1]" is not rich markup
@@ -66,6 +68,8 @@ class _Bar:
     def stop(self) -> None:
         if self.progress is not None:
             self.progress.stop()
+        if self.out is not sys.stderr:
+            self.out.close()
 
 
 _FAULT = re.compile(r"fault (kill|restart) agent (\d+) at t ([\d.]+) s")  # run.FAULT_FORMAT
@@ -190,8 +194,10 @@ class _Fleet:
 
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, view: int | None = None) -> int:
-    """The run; ``view``: also serve its live page on 127.0.0.1:view (a process of its own)."""
+       clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, view: int | None = None,
+       log: Path | None = None) -> int:
+    """The run; ``view``: also serve its live page on 127.0.0.1:view (a process of its own); ``log``: the
+    processes' output goes to this file, not to stderr."""
     endpoint = free_endpoint()
     run = f"{name}-{seed}-{os.getpid()}"
     cli = [sys.executable, "-m", "supervisor.cli"]
@@ -205,7 +211,7 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
         roles[("view", 0)] = [*cli, "view", "--connect", endpoint, "--run", run, "--port", str(view),
                               "--scenario", scenario_path]
     sys.stderr.write(f"dnmpc up: run {run} on {endpoint}\n")  # what `dnmpc view --connect` needs
-    bar = _Bar()
+    bar = _Bar(log)
     fleet = _Fleet(roles, bar)
     sup = fleet.current[("supervisor", 0)]
     code = 0

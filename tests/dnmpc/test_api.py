@@ -43,6 +43,8 @@ def test_run_gives_non_empty_frames_and_four_processes(triangle_run):
     assert len(pk) == kinds["packet"] and r.summary["packets"]["sent"] * 2 == len(pk)  # two neighbours each
     assert len(ct) == kinds["control"] == r.summary["solves"]
     assert st["t"].max() == pytest.approx(3.0) and r.summary["sim_time_s"] == pytest.approx(3.0)
+    output = (r.dir / "log.txt").read_text()  # progress=False: the processes' output is kept, not shown
+    assert "[supervisor] supervisor: 3 agents ready" in output and "[agent 2]" in output
     again = dnmpc.load_run(r.dir)
     assert again.summary == r.summary and again.packets().equals(pk)
 
