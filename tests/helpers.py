@@ -56,3 +56,13 @@ def corrupt(data, frame: bytes) -> bytes:
     else:
         out[i:i] = data.draw(st.binary(min_size=1, max_size=8))
     return bytes(out)
+
+
+def open_page(browser, url: str):
+    """A new browser page at ``url`` and the list its console errors and uncaught exceptions go to."""
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    page.goto(url)
+    return page, errors

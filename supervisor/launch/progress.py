@@ -1,9 +1,11 @@
 """What `dnmpc up` shows: the children's prefixed logs and the supervisor's progress, as a rich
-progress bar on a terminal, as plain lines elsewhere (CI, pipes)."""
+progress bar on a terminal, as plain lines elsewhere (CI, pipes), or only into a log file (the Python
+API's progress=False)."""
 
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from bus.events import Progress
 
@@ -28,22 +30,28 @@ def progress_line(p: Progress) -> str:
 
 
 class ProgressBar:
-    def __init__(self):
-        made = terminal_bar("simulated", 1.0, lambda rp: [rp.TextColumn("{task.fields[info]}")], info="starting")
+    """``log``: every line goes to that file instead, and nothing is shown."""
+
+    def __init__(self, log: Path | None = None):
+        self.out = sys.stderr if log is None else log.open("a", buffering=1)
+        made = None if log else terminal_bar("simulated", 1.0, lambda rp: [rp.TextColumn("{task.fields[info]}")],
+                                             info="starting")
         self.bar, self.task = made or (None, None)
 
     def log(self, prefix: str, line: str) -> None:
         if self.bar is None:
-            sys.stderr.write(f"{prefix} {line}")
+            self.out.write(f"{prefix} {line}")
         else:  # logs print above the bar; "[agent 1]" is not rich markup
             self.bar.console.print(f"{prefix} {line.rstrip()}", markup=False, highlight=False)
 
     def progress(self, p: Progress) -> None:
         if self.bar is None:
-            sys.stderr.write(f"[supervisor] progress {progress_line(p)}\n")
+            self.out.write(f"[supervisor] progress {progress_line(p)}\n")
         else:
             self.bar.update(self.task, completed=p.t, total=p.total, info=progress_line(p))
 
     def stop(self) -> None:
         if self.bar is not None:
             self.bar.stop()
+        if self.out is not sys.stderr:
+            self.out.close()
