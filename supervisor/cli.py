@@ -36,6 +36,20 @@ app.add_typer(bench_app, name="bench")
 app.add_typer(cluster_app, name="cluster")
 
 
+@bench_app.command("view")
+def bench_view(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    pairs: int = typer.Option(5, min=1, help="Pairs of runs without and with the view, alternated."),
+) -> None:
+    """What the live view costs a lockstep run: loop time with the view and a page attached, as a ratio."""
+    from benchmarks import view
+
+    r = view.run(pairs)
+    emit(r, as_json, f"loop {r['loop_s_without']:.2f} s without the view, {r['loop_s_with']:.2f} s with it "
+                     f"(medians); median ratio of pairs x{r['slowdown_ratio']:.3f} (target <= 1.10: "
+                     f"{'holds' if r['holds'] else 'FAILS'})")
+
+
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),
@@ -185,6 +199,8 @@ def up_cmd(
     duration: float = RUN_OPTIONS["duration"],
     out: str = RUN_OPTIONS["out"],
     insecure: bool = RUN_OPTIONS["insecure"],
+    view: int = typer.Option(None, "--view", min=1, max=65535, help="Serve the live view on 127.0.0.1:PORT "
+                             "(its fault buttons sealed with the run's key)."),
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
 
@@ -194,9 +210,34 @@ def up_cmd(
 
         real_links(sc, None)  # none without the cluster: refused here, in one line
         return up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-                  sc.supervisor_timeout, insecure)
+                  sc.supervisor_timeout, insecure, view=view)
 
     launch_fleet(scenario, seed, out, launch)
+
+
+@app.command("view")
+def view_cmd(
+    connect: str = typer.Option(..., "--connect", help="A Zenoh endpoint of the run (its supervisor or router)."),
+    run: str = typer.Option(..., "--run", help="Run name (key expression prefix)."),
+    port: int = typer.Option(8050, "--port", min=1, max=65535, help="Serve the page on 127.0.0.1:PORT."),
+    scenario: str = typer.Option("", "--scenario", help="The run's scenario: R_min circles, every graph edge "
+                                 "and Delta_bar as the loss horizon (without it, edges are learnt)."),
+    key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP + " The fault buttons' requests are "
+                                 "sealed with it; without it the page only watches."),
+    insecure: bool = typer.Option(False, "--insecure", help="The run is --insecure: fault requests unsealed."),
+) -> None:
+    """The live page of a running fleet: vehicles, links, agents' status, fault buttons (with the run key)."""
+    from supervisor.view.fleet_state import ViewConfig
+    from supervisor.view.server import ServerConfig, main
+
+    _logging()
+    if key_file and insecure:
+        raise ExitError("--key-file and --insecure: give one of them")
+    view = ViewConfig.of(run, _fleet(scenario) if scenario else None)
+    key = run_key(key_file, False, "view") if key_file else None  # reading needs no key (decisions D3)
+    code = main(ServerConfig(view=view, endpoint=connect, port=port, key=key, insecure=insecure))
+    if code:
+        raise typer.Exit(code)
 
 
 @app.command("sweep")
@@ -222,7 +263,7 @@ def sweep_cmd(
     if collect:
         rows = sw.collect(Path(collect))
         print(f"{collect}: {len(rows)} cells, {sum(r['status'] == 'ok' for r in rows)} ok; "
-              f"table.csv, table.parquet, sweep.png", file=sys.stderr)
+              f"table.csv, table.parquet, sweep.svg, index.html", file=sys.stderr)
         return
     if scenario is None:
         raise ExitError("sweep: give a SCENARIO (or --collect DIR)")
@@ -240,7 +281,7 @@ def sweep_cmd(
         return
     rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell)
     bad = [r for r in rows if r["status"] != "ok"]
-    print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/sweep.png",
+    print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/index.html",
           file=sys.stderr)
     if bad:
         raise typer.Exit(1)
@@ -267,14 +308,16 @@ def compose_cmd(
 
 @app.command("report")
 def report_cmd(run_dir: str = typer.Argument(..., help="A run directory written by `dnmpc up`.")) -> None:
-    """Regenerate a run's summary (what derives from its event log and scenario), figures and HTML page."""
+    """Regenerate a run's event table, summary (what derives from its event log and scenario), figures and HTML page."""
     from pathlib import Path
 
+    from supervisor.reports.event_table import write_event_table
     from supervisor.reports.report import write_report
     from supervisor.reports.summary import regenerate
 
     if not (Path(run_dir) / "events.jsonl").exists():
         raise ExitError(f"{run_dir}: not a run directory (no events.jsonl)")
+    print(write_event_table(Path(run_dir)), file=sys.stderr)  # a crashed run's too: from its complete lines
     if regenerate(Path(run_dir)) is not None:
         print(Path(run_dir) / "summary.json", file=sys.stderr)
     for f in write_report(Path(run_dir)):

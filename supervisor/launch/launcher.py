@@ -1,4 +1,4 @@
-"""`dnmpc up`: the supervisor and one OS process per agent, compose-style.
+"""`dnmpc up`: the supervisor and one OS process per agent (and with ``view``, the live view), compose-style.
 
 Children are started with subprocess (never fork after Zenoh or torch load).
 Each child's stderr is its log, prefixed line by line and never parsed; its
@@ -26,6 +26,7 @@ from bus import events
 from bus.run_key import write_key_file
 from bus.session import free_endpoint
 from supervisor.launch.progress import ProgressBar
+from supervisor.reports.event_table import write_event_table
 from supervisor.reports.report import write_report
 from supervisor.reports.summary import finish_summary
 
@@ -167,10 +168,11 @@ class Placement:
 
 
 def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, duration: float | None, out: Path,
-              clock: str, rtf: float, place: Placement, auth: list[str]) -> dict[tuple[str, int], list[str]]:
+              clock: str, rtf: float, place: Placement, auth: list[str],
+              view: int | None = None) -> dict[tuple[str, int], list[str]]:
     """The command line of every process, by (role, id); the router's first (it starts first). ``auth``:
-    how the supervisor and the agents get the run's key (never the key itself)."""
-    sys.stderr.write(f"dnmpc up: run {run} on {place.endpoint}\n")
+    how the supervisor, the agents and the view get the run's key (never the key itself)."""
+    sys.stderr.write(f"dnmpc up: run {run} on {place.endpoint}\n")  # what `dnmpc view --connect` needs
     sys.stderr.flush()
     cli = [sys.executable, "-m", "supervisor.cli"]
     roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint]} if place.router else {}
@@ -180,7 +182,11 @@ def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, dur
         *(["--duration", str(duration)] if duration is not None else []), *place.supervisor_options, *auth]
     roles |= {("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", place.endpoint, "--run", run,
                              *auth] for i in agent_ids}
-    return {k: [*place.prefix.get(k, ()), *cmd, *place.options] for k, cmd in roles.items()}
+    cmds = {k: [*place.prefix.get(k, ()), *cmd, *place.options] for k, cmd in roles.items()}
+    if view is not None:  # a client like any other; its fault requests sealed with the run's key
+        cmds[("view", 0)] = [*place.prefix.get(("view", 0), ()), *cli, "view", "--connect", place.endpoint,
+                             "--run", run, "--port", str(view), "--scenario", scenario_path, *auth]
+    return cmds
 
 
 def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
@@ -207,11 +213,13 @@ def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
        clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, insecure: bool = False,
-       placement: Placement | None = None) -> int:
+       placement: Placement | None = None, view: int | None = None, log: Path | None = None) -> int:
     """The run; its key is fresh, in a 0600 file of a private directory that lives as long as the run
-    (restarted agents read it too), named to the children by its path, never by its value."""
+    (restarted agents and the view read it too), named to the children by its path, never by its value.
+    ``view``: also serve its live page on 127.0.0.1:view (a process of its own); ``log``: the
+    processes' output goes to this file, not to stderr."""
     args = (scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
-            placement or Placement(free_endpoint()))
+            placement or Placement(free_endpoint()), view, log)
     if insecure:
         sys.stderr.write("dnmpc up: --insecure: the messages of this run are not authenticated\n")
         return _up(*args, ["--insecure"])
@@ -220,13 +228,15 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
 
 
 def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
-        clock: str, rtf: float, supervisor_timeout: float, placement: Placement, auth: list[str]) -> int:
+        clock: str, rtf: float, supervisor_timeout: float, placement: Placement, view: int | None,
+        log: Path | None, auth: list[str]) -> int:
     run = f"{name}-{seed}-{os.getpid()}"
     # Started as a background job, SIGINT comes ignored, and the children would inherit that and ignore
     # stop()'s SIGINT: a handler of our own is reset to the default in every child.
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    bar = ProgressBar()
-    fleet = _Fleet(_commands(scenario_path, agent_ids, run, seed, duration, out, clock, rtf, placement, auth), bar)
+    bar = ProgressBar(log)
+    fleet = _Fleet(_commands(scenario_path, agent_ids, run, seed, duration, out, clock, rtf, placement, auth, view),
+                   bar)
     try:
         code = _supervise(fleet, supervisor_timeout)
     except KeyboardInterrupt:
@@ -238,7 +248,8 @@ def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration
     if code == 0 and not fleet.supervisor_killed and fleet.failed() is not None:
         code = 1
     finish_summary(out, name, seed, clock, fleet.processes(), fleet.actions, fleet.safe_stops)
-    if (out / "events.jsonl").exists():  # figures even of a failed run: the log holds what happened
+    if (out / "events.jsonl").exists():  # the table and figures even of a failed run: the log holds what happened
+        write_event_table(out)
         try:
             write_report(out)
         except ValueError as exc:

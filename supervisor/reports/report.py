@@ -1,12 +1,12 @@
-"""Figures of a fleet run and an HTML page tying them together (thesis Figs 5.6-5.16).
+"""Figures of a fleet run (SVG) and the page tying them together, index.html (thesis Figs 5.6-5.16).
 
-Everything is read back from the run directory (events.jsonl, summary.json),
-so `dnmpc report RUN_DIR` regenerates it after the fact, or after a crash.
+Everything is read back from the run directory (events.jsonl, summary.json,
+the scenario copy), so `dnmpc report RUN_DIR` regenerates it after the fact,
+or after a crash.
 """
 
 from __future__ import annotations
 
-import html
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -18,7 +18,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from supervisor.reports.design_figures import save  # noqa: E402
+from supervisor.reports.page import run_page  # noqa: E402
 from supervisor.runtime.recorder import read_events  # noqa: E402
+from supervisor.scenario.files import load_any  # noqa: E402
+from supervisor.scenario.schema import FleetScenario  # noqa: E402
 
 MARK_EVERY = 10  # heading markers every 10 recorded samples, as in Fig. 5.6
 
@@ -45,7 +48,7 @@ def _trajectory(run_dir: Path, t, xs: dict) -> Path:
     ax.set_aspect("equal")
     ax.set_title("Fleet trajectory (circles: initial positions; arrows: heading)")
     ax.legend()
-    return save(fig, run_dir / "trajectory.png")
+    return save(fig, run_dir / "trajectory.svg")
 
 
 def _states_figure(run_dir: Path, t, xs: dict) -> Path:
@@ -61,7 +64,7 @@ def _states_figure(run_dir: Path, t, xs: dict) -> Path:
     axs[2].set_ylabel("speed")
     axs[2].set_xlabel("t (s)")
     axs[0].legend(fontsize=7)
-    return save(fig, run_dir / "states.png")
+    return save(fig, run_dir / "states.svg")
 
 
 def _over_time(fig, ax, ylabel: str, title: str, path: Path, **legend) -> Path:
@@ -82,7 +85,7 @@ def _distances(run_dir: Path, t, xs: dict, summary: dict) -> Path:
             ax.plot(t, np.linalg.norm(xs[ids[a]][:, :2] - xs[ids[b]][:, :2], axis=1), label=f"{ids[a]}-{ids[b]}")
     if "r_min" in summary:
         ax.axhline(summary["r_min"], color="r", ls="--", label="$R_{min}$")
-    return _over_time(fig, ax, "distance", "Inter-agent distances", run_dir / "distances.png", fontsize=7, ncol=3)
+    return _over_time(fig, ax, "distance", "Inter-agent distances", run_dir / "distances.svg", fontsize=7, ncol=3)
 
 
 def _delays(run_dir: Path, events: list[dict]) -> Path | None:
@@ -97,7 +100,7 @@ def _delays(run_dir: Path, events: list[dict]) -> Path | None:
     for (src, dst), v in sorted(links.items()):
         v = np.array(v)
         ax.plot(v[:, 0], v[:, 1], ".", ms=2, label=f"{src}->{dst}")
-    return _over_time(fig, ax, "delay (s)", "Per-link delays (above the threshold: lost)", run_dir / "delays.png",
+    return _over_time(fig, ax, "delay (s)", "Per-link delays (above the threshold: lost)", run_dir / "delays.svg",
                       fontsize=6, ncol=4)
 
 
@@ -122,7 +125,7 @@ def _controls_costs(run_dir: Path, events: list[dict]) -> Path | None:
     ax1.legend(fontsize=7)
     ax2.set_ylabel("normalised cost V/max V")
     ax2.set_xlabel("t (s)")
-    return save(fig, run_dir / "controls_costs.png")
+    return save(fig, run_dir / "controls_costs.svg")
 
 
 def _small_gain(run_dir: Path, summary: dict) -> Path | None:
@@ -142,24 +145,29 @@ def _small_gain(run_dir: Path, summary: dict) -> Path | None:
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_yscale("symlog", linthresh=1e-3)
     return _over_time(fig, ax, "small-gain margin", "V^i - max_j gamma_ij(V^j) [5.62]: the condition holds above 0",
-                      run_dir / "small_gain.png", fontsize=7)
+                      run_dir / "small_gain.svg", fontsize=7)
 
 
 def write_report(run_dir: Path) -> list[Path]:
     run_dir = Path(run_dir)
     events = read_events(run_dir / "events.jsonl")
-    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    # a run whose supervisor died has no summary: the page says so
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {
+        "complete": False}
     t, xs = _states(events)
     if not len(t):
         raise ValueError(f"{run_dir}: the event log holds no recorded state")
     figures = [_trajectory(run_dir, t, xs), _states_figure(run_dir, t, xs), _distances(run_dir, t, xs, summary),
                _delays(run_dir, events), _controls_costs(run_dir, events), _small_gain(run_dir, summary)]
     files = [f for f in figures if f is not None]
-    rows = "".join(f"<tr><th>{html.escape(k)}</th><td><code>{html.escape(json.dumps(v))}</code></td></tr>"
-                   for k, v in summary.items() if k != "processes")
-    imgs = "".join(f'<figure><img src="{p.name}" width="720"><figcaption>{p.stem}</figcaption></figure>'
-                   for p in files)
-    page = (f"<!doctype html><meta charset='utf-8'><title>dnmpc run {html.escape(str(summary.get('scenario')))}"
-            f"</title><h1>Run {html.escape(str(summary.get('scenario')))}</h1><table>{rows}</table>{imgs}")
-    (run_dir / "index.html").write_text(page)
+    sc = _scenario(run_dir)
+    summary.setdefault("scenario", sc.name if sc else run_dir.name)
+    (run_dir / "index.html").write_text(run_page(summary, events, sc.formation_target if sc else None, files))
     return [*files, run_dir / "index.html"]
+
+
+def _scenario(run_dir: Path) -> FleetScenario | None:
+    """The run's scenario copy, or None when it kept no fleet scenario."""
+    scen = next((run_dir / f for f in ("scenario.toml", "scenario.json") if (run_dir / f).exists()), None)
+    sc = load_any(scen) if scen is not None else None
+    return sc if isinstance(sc, FleetScenario) else None

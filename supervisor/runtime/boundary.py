@@ -41,6 +41,15 @@ class Boundary:
             self.rejections.add(kind, sender, exc.reason, exc)
             return None
 
+    def open_request(self, key: str, data: bytes, kind: str, sender: str) -> bytes | None:
+        """The message of a frame from a client that is no agent (a live fault request); None, counted
+        under ``kind`` and ``sender``, when it is refused: unsigned or forged in a keyed run, replayed."""
+        try:
+            return self.opener.open(key, data)
+        except EnvelopeError as exc:
+            self.rejections.add(kind, sender, exc.reason, exc)
+            return None
+
     def send(self, pub: Publisher, key: str, message: bytes) -> None:
         pub.put(self.sealer.seal(key, message))
 

@@ -31,11 +31,11 @@ def schedule(faults: tuple, cuts: tuple = ()) -> list[tuple[float, str, object]]
 
 
 class Faults:
-    """``down(i, record)`` and ``up(i, t, action)`` are the supervisor's: what it does to a vehicle
+    """``down(i, record)`` and ``up(i, t, action, **mark)`` are the supervisor's: what it does to a vehicle
     whose agent goes down or comes back. ``cuts``: a cluster run's real link cuts (decisions D-C1)."""
 
     def __init__(self, faults: tuple, rec: Recorder, live: Liveliness, wall: bool,
-                 down: Callable[[int, dict], None], up: Callable[[int, float, str], None], cuts: CutLog):
+                 down: Callable[[int, dict], None], up: Callable[..., None], cuts: CutLog):
         self.rec, self.live, self.wall, self._down, self._up, self.cuts = rec, live, wall, down, up, cuts
         self.pending = schedule(faults, cuts.links.cuts if cuts.links else ())
         self.down: set[int] = set()
@@ -58,17 +58,17 @@ class Faults:
         self.rejoining.pop(i, None)
         self.note(record)
 
-    def bring_up(self, i: int, t: float, action: str) -> None:
+    def bring_up(self, i: int, t: float, action: str, **mark) -> None:
         self.down.discard(i)
         self.restarting.discard(i)
         cut = self.cuts.back(i, t)  # its session reconnected after a cut?
         action = "link_restored" if cut is not None else action
-        record = {"t": t, "action": action, "id": i, "rejoin_s": None}  # rejoin_s: at its first control
+        record = {"t": t, "action": action, "id": i, "rejoin_s": None, **mark}  # rejoin_s: at its first control
         if cut is not None:
             cut["_fault"] = record
         self.rejoining[i] = record
         self.log.append(record)
-        self.rec.event("fault", t=t, action=action, id=i)
+        self.rec.event("fault", t=t, action=action, id=i, **mark)
 
     def answered(self, i: int, t: float) -> None:
         """Agent i's control at t: a restarted agent's first one is its rejoining."""
@@ -78,7 +78,7 @@ class Faults:
 
     def act(self, t: float, ids: list[int]) -> float:
         """The faults due by t, then the liveliness of every agent; the wall seconds stalled."""
-        stalled = sum(self._apply(kind, f, t) for kind, f in self.due(t))
+        stalled = sum(self.apply(kind, f, t) for kind, f in self.due(t))
         present = self.live.watch()
         for i in sorted((set(ids) - present) - self.down):  # gone without a schedule: down until back
             self.lost(i, t)
@@ -114,7 +114,9 @@ class Faults:
             self.live.wait({c.id}, True, READY_TIMEOUT_S, f"link restore of agent {c.id}")
             self._up(c.id, t, "link_restored")
 
-    def _apply(self, kind: str, f, t: float) -> float:
+    def apply(self, kind: str, f, t: float, requested: bool = False) -> float:
+        """One fault now, scheduled or ``requested`` live (its record says so); the wall seconds stalled."""
+        mark = {"requested": True} if requested else {}
         if kind in ("cut", "restore"):
             (self._cut if kind == "cut" else self._restore)(f, t)
             return 0.0
@@ -124,16 +126,16 @@ class Faults:
             if kind == "kill":
                 if not self.wall:
                     self.live.wait({f.id}, False, FAULT_TIMEOUT_S, f"fault kill agent {f.id} (needs `dnmpc up`)")
-                self._down(f.id, {"t": t, "action": "kill_agent", "id": f.id})
+                self._down(f.id, {"t": t, "action": "kill_agent", "id": f.id, **mark})
                 return 0.0
             self.restarting.add(f.id)
             if not self.wall:  # lockstep: simulated time waits for the new process; wall: up when it is
                 self.live.wait({f.id}, True, READY_TIMEOUT_S, f"fault restart agent {f.id}")
-                self._up(f.id, t, "restart_agent")
+                self._up(f.id, t, "restart_agent", **mark)
             return 0.0
         if kind == "stall_supervisor":
             log.warning("supervisor: fault: stalling %.1f s (wall) at t %.2f s", f.seconds, t)
-            self.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds})
+            self.note({"t": t, "action": "stall_supervisor", "seconds": f.seconds, **mark})
             time.sleep(f.seconds)  # nothing is measured, delivered or integrated meanwhile
             return f.seconds
         log.warning("supervisor: fault: killing the supervisor (SIGKILL) at t %.2f s", t)

@@ -34,6 +34,7 @@ from bus.messages import (
 from bus.packet import PacketError
 from bus.session import Tls, connector, listener, open_session
 from bus.transport import Inbox, Transport, ZenohTransport
+from supervisor.reports.event_table import write_event_table
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.boundary import Boundary
 from supervisor.runtime.config import SupervisorConfig
@@ -44,6 +45,7 @@ from supervisor.runtime.network.emulator import Emulator
 from supervisor.runtime.network.real_links import CutLog
 from supervisor.runtime.plant import Plants
 from supervisor.runtime.recorder import Recorder
+from supervisor.runtime.requests import FaultRequests
 
 log = logging.getLogger("dnmpc.supervisor")
 
@@ -73,6 +75,7 @@ class Supervisor:
         self.live = Liveliness(transport, keys, set(self.ids), self.boundary.rejections)
         self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up,
                              CutLog(cfg.real_links, self.net.stats))
+        self.requests = FaultRequests(transport, keys, self.boundary, self.ids, self.net.links)  # the view's
         self.controls = Controls(cfg, self.plants, self.faults, self.rec, self.boundary)
         self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
@@ -86,9 +89,27 @@ class Supervisor:
         self.controls.awaiting.pop(i, None)
         self.faults.take_down(i, record)
 
-    def _bring_up(self, i: int, t: float, action: str) -> None:
+    def _bring_up(self, i: int, t: float, action: str, **mark) -> None:
         self.announced[i] = 0  # it takes only what is delivered from now on
-        self.faults.bring_up(i, t, action)
+        self.faults.bring_up(i, t, action, **mark)
+
+    def _requested(self, t: float) -> float:
+        """Live fault requests, carried out now as a scheduled fault would be, their records saying
+        requested; the wall seconds stalled."""
+        stalled = 0.0
+        for r in self.requests.take(self.faults.down):
+            log.warning("supervisor: fault requested: %s at t %.2f s", r, t)
+            if r.action in ("cut_link", "partition"):
+                links = [(r.id, r.to)] if r.action == "cut_link" else [ln for ln in self.net.links if r.id in ln]
+                self.net.cut(links, t, t + r.seconds)
+                where = ({"from": r.id, "to": r.to} if r.action == "cut_link"
+                         else {"groups": [[r.id], [i for i in self.ids if i != r.id]]})
+                self.faults.note({"t": t, "action": "link_down" if r.action == "cut_link" else "partition",
+                                  "end": t + r.seconds, **where, "requested": True})
+            else:  # the request has the id and seconds a scheduled fault has
+                kind = {"kill_agent": "kill", "restart_agent": "restart"}.get(r.action, r.action)
+                stalled += self.faults.apply(kind, r, t, requested=True)
+        return stalled
 
     # -- messages ----------------------------------------------------------------------------------
 
@@ -156,7 +177,7 @@ class Supervisor:
                     seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t, epoch=self.epoch, rtf=cfg.rtf)))
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
-        stalled = self.faults.act(t, self.ids)
+        stalled = self._requested(t) + self.faults.act(t, self.ids)
         self.run0 += stalled  # wall clock: the world paused with the supervisor, the agents' clocks too
         self.epoch += stalled
         for dst, data in self.net.release(t, self.faults.down):  # sealed now: the stamp is the delivery's
@@ -190,6 +211,7 @@ class Supervisor:
             self.boundary.send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
                 step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
         self.inbox.close()
+        self.requests.close()
         self.live.close()
         self.token.undeclare()
         self.rec.event("stop", t=t_end)
@@ -217,6 +239,7 @@ def main(cfg: SupervisorConfig, key: bytes | None = None, tls: Tls | None = None
         core = Supervisor(cfg, ZenohTransport(session), key).run()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
+    write_event_table(cfg.out)
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
              s.scenario, s.sim_time_s, s.wall_time_s, s.min_separation, s.r_min, s.collisions,
              s.packets.model_dump())
