@@ -2,10 +2,12 @@
 
 The sender decodes its own payload and measures the largest position error
 against the plan it encoded. Above xi_N it escalates for that packet along a
-ladder of ever more exact codecs: the configured one, the same family with
-twice the parameter (hidden units, degree), f16, raw32, and raw64, which is
-exact; the first within the bound is sent. The next packet starts again from
-the configured codec, so the escalation lasts only while it is needed.
+ladder of ever more exact codecs: the configured one, f16, raw32, and raw64,
+which is exact; the first within the bound is sent. The next packet starts
+again from the configured codec, so the escalation lasts only while it is
+needed. A larger network first (nn:16) was tried and dropped: it also kept
+the bound, but v5's formation RMS after settling went from 1.11 to 2.66
+(decisions D-M5); with f16 next it is 1.11.
 """
 
 from __future__ import annotations
@@ -30,9 +32,6 @@ def ladder(spec: str) -> list[Codec]:
     """The codecs tried in order for a configured ``spec``; always ends with the exact raw64."""
     base = codec_from_spec(spec)
     rungs = [base]
-    hi = base.param_range[1]
-    if base.param_range != (0, 0) and base.param < hi:
-        rungs.append(codec_from_spec(f"{base.name}:{min(2 * base.param, hi)}"))
     for name in ("f16", "raw32", "raw64"):
         if all(c.name != name for c in rungs):
             rungs.append(codec_from_spec(name))

@@ -76,8 +76,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str) -> A
         constrained_states=FLEET_CONSTRAINED_STATES.get(model.name, ()), silence_s=sc.supervisor_timeout,
         clock=LocalClock(a.clock.offset, a.clock.drift), keep_right=d.keep_right * sc.r_min,
         # only an agent's own goal waits for it: a leader on the scenario's reference keeps reference
-        # time, as the formation examples were designed (with it, v5's leader left its reference at the
-        # first corner and the V's RMS after settling went from 1.11 to 2.66)
+        # time, as the formation examples were designed
         leash=d.leash * sc.r_min if a.own_path is not None else None,
     )
 

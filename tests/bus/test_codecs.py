@@ -176,5 +176,5 @@ def test_guard_sends_within_xi_n_and_counts_escalations(xi_N):
     assert (escalated > 0) == (base_error > xi_N)  # escalates exactly when the configured codec would not do
     if xi_N == 0.0:
         assert guard.escalations == {"raw64": 3}  # only the exact rung meets a zero bound
-    assert [c.spec for c in ladder("nn:8")] == ["nn:8", "nn:16", "f16", "raw32", "raw64"]
+    assert [c.spec for c in ladder("nn:8")] == ["nn:8", "f16", "raw32", "raw64"]
     assert [c.spec for c in ladder("f16")] == ["f16", "raw32", "raw64"]
