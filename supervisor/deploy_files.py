@@ -99,8 +99,11 @@ CERTS_DIR = "/etc/zenoh/certs"
 ACL_HEADER = """// zenohd with mutual TLS and access control: every participant presents a certificate whose
 // common name says who it is (supervisor, agent-<id>), signed by ca.pem; mount them at {certs}.
 // Agent i may publish only its own plan/i, control/i and liveliness token, and read only its own
-// measure/i, deliver/i and the clock; only the supervisor reads raw plans and controls and
-// publishes measurements, deliveries and beacons. Key expressions: bus/keys.py.
+// measure/i, deliver/i, the clock and the supervisor's token; only the supervisor reads raw plans
+// and controls and publishes measurements, deliveries and beacons. Publishers are told of the
+// subscriptions they serve (a client sends only to subscribers it knows of). Nobody else, the live
+// view included, may do anything: its fault requests (request/fault) are denied. Key expressions:
+// bus/keys.py.
 """
 
 
@@ -117,7 +120,9 @@ def router_config(sc: FleetScenario, certs: str = CERTS_DIR, listen: str = f"tls
                    from_agents),
              _rule("supervisor-receives", put + token, "egress", from_agents),
              _rule("supervisor-publishes", put + token, "ingress",
-                   ["measure/*", "deliver/*", "clock", "alive/supervisor/*"])]
+                   ["measure/*", "deliver/*", "clock", "alive/supervisor/*"]),
+             # a client's publisher sends only to subscribers it has been told of (write-side filtering)
+             _rule("supervisor-learns", sub, "egress", ["measure/*", "deliver/*", "clock"])]
     subjects = [{"id": "supervisor", "cert_common_names": ["supervisor"]}]
     policies = [{"id": "supervisor", "rules": [r["id"] for r in rules], "subjects": ["supervisor"]}]
     for a in sc.agents:
@@ -125,7 +130,12 @@ def router_config(sc: FleetScenario, certs: str = CERTS_DIR, listen: str = f"tls
         mine = [_rule(f"agent-{i}-subscribes", sub, "ingress", [f"measure/{i}", f"deliver/{i}", "clock"]),
                 _rule(f"agent-{i}-receives", put, "egress", [f"measure/{i}", f"deliver/{i}", "clock"]),
                 _rule(f"agent-{i}-publishes", put, "ingress", [f"plan/{i}", f"control/{i}"]),
-                _rule(f"agent-{i}-alive", token, "ingress", [f"alive/agent/{i}"])]
+                _rule(f"agent-{i}-learns", sub, "egress", ["plan/*", "control/*"]),  # the supervisor's
+                _rule(f"agent-{i}-alive", token, "ingress", [f"alive/agent/{i}"]),
+                # it tells a supervisor gone from one silent by its token (agents/process.py)
+                _rule(f"agent-{i}-watches", ["declare_liveliness_subscriber", "liveliness_query"], "ingress",
+                      ["alive/supervisor/*"]),
+                _rule(f"agent-{i}-sees", token, "egress", ["alive/supervisor/*"])]
         rules += mine
         subjects.append({"id": f"agent-{i}", "cert_common_names": [f"agent-{i}"]})
         policies.append({"id": f"agent-{i}", "rules": [r["id"] for r in mine], "subjects": [f"agent-{i}"]})

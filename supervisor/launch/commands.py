@@ -104,7 +104,8 @@ cluster_app = typer.Typer(no_args_is_help=True, help="A local cluster: every pro
 def cluster_up_cmd(
     scenario: str = typer.Argument(..., help="Fleet scenario TOML file."),
     clock: ClockMode = RUN_OPTIONS["clock"],
-    router: bool = typer.Option(False, "--router", help="Everyone connects to a Zenoh router in its own namespace."),
+    router: bool = typer.Option(False, "--router", help="Everyone connects to a Zenoh router in its own namespace, "
+                                "over mutual TLS under the deploy's access control (needs openssl)."),
     rtf: float = RUN_OPTIONS["rtf"],
     seed: int = RUN_OPTIONS["seed"],
     duration: float = RUN_OPTIONS["duration"],
@@ -125,6 +126,8 @@ def cluster_up_cmd(
 def router_cmd(
     listen: str = typer.Option(..., "--listen", help="Zenoh endpoint to listen on."),
     lease_ms: int = typer.Option(None, "--lease-ms", min=100, help="Zenoh lease (default Zenoh's 10 s)."),
+    config: Path = typer.Option(None, "--config", exists=True, dir_okay=False,
+                                help="A zenohd configuration (JSON5) to start from, e.g. its TLS and ACL."),
 ) -> None:
     """A Zenoh router (router-mode session) until SIGINT/SIGTERM: what `dnmpc cluster up --router` runs."""
     import logging
@@ -134,4 +137,4 @@ def router_cmd(
     from supervisor.launch import router
 
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
-    raise typer.Exit(router.main(listen, {LEASE_KEY: lease_ms} if lease_ms else None))
+    raise typer.Exit(router.main(listen, {LEASE_KEY: lease_ms} if lease_ms else None, config))

@@ -165,6 +165,8 @@ class Placement:
     prefix: dict[tuple[str, int], tuple[str, ...]] = field(default_factory=dict)  # per (role, id)
     options: tuple[str, ...] = ()  # options of every process
     supervisor_options: tuple[str, ...] = ()
+    router_options: tuple[str, ...] = ()
+    tls_dir: str = ""  # the supervisor and the agents connect with mutual TLS, their certificates here
 
 
 def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, duration: float | None, out: Path,
@@ -175,13 +177,15 @@ def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, dur
     sys.stderr.write(f"dnmpc up: run {run} on {place.endpoint}\n")  # what `dnmpc view --connect` needs
     sys.stderr.flush()
     cli = [sys.executable, "-m", "supervisor.cli"]
-    roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint]} if place.router else {}
+    roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint, *place.router_options]
+             } if place.router else {}
+    tls = ["--tls-dir", place.tls_dir] if place.tls_dir else []
     roles[("supervisor", 0)] = [
         *cli, "supervisor", scenario_path, "--connect" if place.router else "--listen", place.endpoint, "--run", run,
         "--out", str(out), "--seed", str(seed), "--clock", clock, "--rtf", str(rtf),
-        *(["--duration", str(duration)] if duration is not None else []), *place.supervisor_options, *auth]
+        *(["--duration", str(duration)] if duration is not None else []), *place.supervisor_options, *tls, *auth]
     roles |= {("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", place.endpoint, "--run", run,
-                             *auth] for i in agent_ids}
+                             *tls, *auth] for i in agent_ids}
     cmds = {k: [*place.prefix.get(k, ()), *cmd, *place.options] for k, cmd in roles.items()}
     if view is not None:  # a client like any other; its fault requests sealed with the run's key
         cmds[("view", 0)] = [*place.prefix.get(("view", 0), ()), *cli, "view", "--connect", place.endpoint,

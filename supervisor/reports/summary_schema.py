@@ -126,6 +126,7 @@ class Cap(_Part):
 class ClusterInfo(_Part):
     """`dnmpc cluster up`: each process's network namespace and address on the bridge."""
     router: bool
+    endpoint: str = ""  # where everyone connected: tls/<router address>:<port> with the router
     lease_ms: int
     members: dict[str, ClusterMember]
     caps: dict[str, Cap] = {}  # member label -> its bandwidth_kbit cap and counts

@@ -171,7 +171,8 @@ def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_reads_raw_plans():
     assert acl["enabled"] and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
     for policy in acl["policies"]:
-        subscribes_plans = any("declare_subscriber" in rules[r]["messages"] and
+        # subscribing is an ingress declaration (egress: a publisher told of the supervisor's subscription)
+        subscribes_plans = any("declare_subscriber" in rules[r]["messages"] and rules[r]["flows"] == ["ingress"] and
                                any("/plan/" in k for k in rules[r]["key_exprs"]) for r in policy["rules"])
         assert subscribes_plans == (policy["subjects"] == ["supervisor"]), policy["id"]
     endpoints = json.loads(configs["router-tls-acl"].get_json("listen/endpoints"))

@@ -41,7 +41,10 @@ def test_router_lets_each_agent_publish_only_its_own_keys(tmp_path):
         at_supervisor = Inbox(ZenohTransport(sup), f"{RUN}/plan/*", f"{RUN}/control/*")
         own_3 = Inbox(ZenohTransport(a3), f"{RUN}/measure/3")
         spy_3 = Inbox(ZenohTransport(a3), f"{RUN}/plan/1", f"{RUN}/control/2", f"{RUN}/deliver/1", f"{RUN}/plan/*")
+        supervisor_seen = []  # agent 3 tells a supervisor gone from a silent one by its liveliness token
+        watch = ZenohTransport(a3).watch_alive(f"{RUN}/alive/supervisor/0", lambda _, up: supervisor_seen.append(up))
         time.sleep(SETTLE_S)
+        token = ZenohTransport(sup).token(f"{RUN}/alive/supervisor/0")
         for key in ["plan/1", "control/1", "measure/3", "deliver/3", "plan/2", "control/2"]:
             a2.put(f"{RUN}/{key}", b"agent 2")
         for key in ["plan/1", "control/1", "measure/3"]:
@@ -55,3 +58,7 @@ def test_router_lets_each_agent_publish_only_its_own_keys(tmp_path):
         # agent 3 reads its own measurement, and neither raw plans, controls nor agent 1's deliveries
         assert own_3.drain() == [(f"{RUN}/measure/3", b"supervisor")]
         assert spy_3.drain() == []
+        token.undeclare()
+        time.sleep(SETTLE_S)
+        assert supervisor_seen == [True, False]
+        watch.undeclare()

@@ -86,6 +86,23 @@ def test_a_cut_link_takes_agent_3_down_and_it_rejoins(tmp_path):
     assert v[3.0] == pytest.approx(v[1.0] * np.exp(-0.15 / 0.75 * 2.0), rel=0.02)
 
 
+@needs_root
+def test_through_the_router_over_mutual_tls_and_its_access_control(tmp_path):
+    """The router listens on TLS alone, with the deploy's ACL: plans, controls and measurements pass."""
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "supervisor.cli", "cluster", "up", str(_scenario(tmp_path, FAST)),
+                        "--router", "--duration", "0.5", "--out", str(out)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=RUN_TIMEOUT_S)
+    assert p.returncode == 0, p.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    router = s["cluster"]["members"]["router"]["address"]
+    assert s["cluster"]["router"] and s["cluster"]["endpoint"] == f"tls/{router}:7447"
+    assert sorted((q["role"], q["id"], q["exit_code"]) for q in s["processes"]) == [
+        ("agent", 1, 0), ("agent", 2, 0), ("agent", 3, 0), ("router", 0, 0), ("supervisor", 0, 0)]
+    controls = {e["id"] for e in read_events(out / "events.jsonl") if e["ev"] == "control"}
+    assert controls == {1, 2, 3} and s["packets"]["delivered"] > 0 and s["packets"]["rejected"] == 0
+
+
 def _until_running(p: subprocess.Popen) -> None:
     for line in p.stderr:  # the supervisor's line once every agent is up: the run is under way
         if "agents ready" in line:
