@@ -154,7 +154,7 @@ class Agent:
             ended = path.remaining(tau) < HOME_RADIUS
             if self.path_clock is not None and (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
                 # Head straight for the path's point: a vehicle without brakes or a sideways thrust
-                # cannot park beside a goal that points elsewhere (decisions D-M4).
+                # cannot park beside a goal that points elsewhere (decisions D31).
                 g = WaypointPath([z0[:2], g[0, :2]], path.speed, arrival_rate=path.arrival_rate)(times - t)
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)

@@ -17,7 +17,7 @@ import numpy as np
 class WaypointPath:
     """``arrival_rate`` k > 0 (1/s) slows the point down to the end as a vehicle coasting to rest
     under linear drag does: speed min(speed, k * remaining length), so it arrives at rest instead
-    of stopping dead where a vehicle without brakes would overshoot (decisions D-M4)."""
+    of stopping dead where a vehicle without brakes would overshoot (decisions D31)."""
 
     def __init__(self, waypoints, speed: float, t0: float = 0.0, turn_radius: float = 0.0,
                  arrival_rate: float | None = None):
@@ -129,7 +129,7 @@ class PathClock:
     So the path's time is held at most ``leash`` (in distance) ahead of the
     vehicle's progress, the time of the path point nearest to it (searched
     forward only); when the vehicle is still farther than ``leash`` from that
-    point its goal is a straight approach to it (decisions D-M4). A vehicle that
+    point its goal is a straight approach to it (decisions D31). A vehicle that
     keeps up within ``leash`` has its path time equal to the reference time.
     """
 

@@ -9,7 +9,7 @@ agent's own last plan, the agent's goal trajectory moves ``offset`` to the
 right of the goal's heading. Head-on pairs then pass each other on the left;
 N-way crossings turn into a roundabout. The OCP, the potential and its
 bounds (the small-gain constants [5.93]) are untouched: only the goal the
-agent tracks moves, by at most ``offset``; decisions D-M4 records the
+agent tracks moves, by at most ``offset``; decisions D31 records the
 measurement against the plain potential.
 """
 

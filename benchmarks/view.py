@@ -4,7 +4,7 @@ Lockstep runs of the triangle, alternately without and with `--view` and a
 websocket client pulling the view's updates as a page does, in one benchmark
 run (so both see the same load on a shared machine); each run's time is its
 supervisor's wall time in summary.json (the ready handshake included: the
-launcher's output is shown, never parsed, decisions D-L1). Pairs alternate their order (without
+launcher's output is shown, never parsed, decisions D20). Pairs alternate their order (without
 then with, with then without) so that a drift of the machine's load
 cancels; the result is the median over pairs of the ratio of loop times
 with and without the view.

@@ -144,7 +144,7 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     # Paced: 3 simulated seconds at twice real time cannot take less than 1.5 s of wall time.
     assert s["wall_time_s"] >= 1.5
     # Every sampling instant of the three agents (30 each) was answered or, when an agent fell behind
-    # and skipped it, counted as missed (D-L3); nothing waits in wall mode, so the answers to the last
+    # and skipped it, counted as missed (D22); nothing waits in wall mode, so the answers to the last
     # instants may still be in flight when the run ends: one per agent.
     assert s["solves"] <= 90 and s["deadline_misses"] <= 90
     assert s["solves"] + s["deadline_misses"] >= 87

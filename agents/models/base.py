@@ -24,7 +24,7 @@ class VehicleModel:
     active in a fleet OCP), ``trim`` (speed -> the input that holds it
     straight ahead, the terminal law's u_ref, D11) and ``state_is_output``
     (x is z itself: the heading-frame terminal gain applies, D17), ``coast_rate``
-    (an own goal's path slows down as the vehicle coasts to rest, D-M4).
+    (an own goal's path slows down as the vehicle coasts to rest, D31).
     """
 
     name: str

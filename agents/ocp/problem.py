@@ -22,7 +22,7 @@ class PotentialMode(StrEnum):
 
 
 # Price of one unit of slack on a state box or the terminal set. Exact when it exceeds the sum of
-# the hard problem's multipliers: IPOPT measured at most 87 on the crossing AUVs (decisions D-M2).
+# the hard problem's multipliers: IPOPT measured at most 87 on the crossing AUVs (decisions D29).
 SLACK_PENALTY = 1e4
 
 
@@ -102,7 +102,7 @@ class OcpProblem:
     terminal_level: float | None = None  # a of X_f = {e : e' Qf e <= a}, l = Nc..Np [5.16]
     collision: CollisionSpec | None = None
     constrained_states: tuple[int, ...] | None = None  # rows of x with box constraints; None: all
-    slack_penalty: float = SLACK_PENALTY  # mu of the soft state constraints' L1 penalty (decisions D-M2)
+    slack_penalty: float = SLACK_PENALTY  # mu of the soft state constraints' L1 penalty (decisions D29)
     angle_states: tuple[int, ...] = ()  # z rows that are angles (goal errors wrapped)
     extra: dict = field(default_factory=dict)
 

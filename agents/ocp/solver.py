@@ -11,7 +11,7 @@ which CasADi takes at every call, so the tightening radii change nothing that
 is compiled. Inputs stay hard (decision bounds); the state boxes and the
 terminal set are soft: one slack s >= 0 per constrained row and step
 relaxes it, and the cost pays the exact L1 penalty mu sum(s) (docs/decisions.md
-D-M2; a slack shared by the horizon let the plan spend a violation the
+D29; a slack shared by the horizon let the plan spend a violation the
 terminal law's tail forced anyway at every step, the first included). So the NLP, and every QP of
 the SQP started from a point whose slacks cover its violation, has a
 solution from any measured state; where the hard problem is feasible and mu

@@ -17,7 +17,7 @@ gradient is its penalty, 1e4, whatever the point). The terminal law's
 saturation [3.14] puts kinks in the cost, where the gradient no longer
 predicts the merit and the line search fails a hair from the optimum: a
 feasible iterate whose stationarity is within tol_du_kink is then accepted,
-it improved on the start by descent (docs/decisions.md D-M3).
+it improved on the start by descent (docs/decisions.md D30).
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class SqpOptions:
     # leaves the cost within ~1e-9 relative of a local optimum.
     tol_du: float = 1e-6
     # Stationarity accepted where the line search stalls (at a kink) or the iterations run out:
-    # the crossing AUVs' stalls all ended below 1.6e-4 (decisions D-M3).
+    # the crossing AUVs' stalls all ended below 1.6e-4 (decisions D30).
     tol_du_kink: float = 1e-3
 
 

@@ -7,7 +7,7 @@ which is exact; the first within the bound is sent. The next packet starts
 again from the configured codec, so the escalation lasts only while it is
 needed. A larger network first (nn:16) was tried and dropped: it also kept
 the bound, but v5's formation RMS after settling went from 1.11 to 2.66
-(decisions D-M5); with f16 next it is 1.11.
+(decisions D32); with f16 next it is 1.11.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ from supervisor.runtime.network.real_links import agent_label
 
 PORT = 7447  # every member has its own address: one well-known port suffices
 # The Zenoh lease of every session in the cluster: a cut link is noticed after 0.75-1 s
-# (keep-alives every lease/4) instead of Zenoh's 10 s (decisions D-C1).
+# (keep-alives every lease/4) instead of Zenoh's 10 s (decisions D26).
 LEASE_MS = 1000
 MAKE_CERTS = Path(__file__).resolve().parents[2] / "deploy" / "make-certs.sh"
 

@@ -82,7 +82,7 @@ class Process(_Part):
 
 
 class RealCut(_Part):
-    """One cut of an agent's real link (decisions D-C1): simulated times, and wall seconds where said."""
+    """One cut of an agent's real link (decisions D26): simulated times, and wall seconds where said."""
     id: int
     start: float
     end: float

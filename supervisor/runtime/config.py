@@ -55,5 +55,5 @@ class SupervisorConfig:
     through_router: bool = False  # connect to a zenohd router at ``endpoint`` instead of listening there
     faults: tuple = ()  # scenario Faults, by time
     scenario: object = None  # the FleetScenario: what the summary's derived fields are computed against
-    real_links: RealLinks | None = None  # a cluster run's agent links: their cuts (decisions D-C1)
+    real_links: RealLinks | None = None  # a cluster run's agent links: their cuts (decisions D26)
     lease_ms: int | None = None  # the Zenoh lease (bus/session.py); None: Zenoh's

@@ -35,7 +35,7 @@ class Controls:
 
     def asked(self, due: list[int], n: int) -> None:
         """Wall clock: measurements out at step n; an instant whose predecessor is still unanswered is
-        a miss, so a stall counts every instant it spans (decisions D-L3)."""
+        a miss, so a stall counts every instant it spans (decisions D22)."""
         self.deadline_misses += sum(i in self.awaiting for i in due)
         self.awaiting.update({i: n for i in due})
 

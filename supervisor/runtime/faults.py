@@ -32,7 +32,7 @@ def schedule(faults: tuple, cuts: tuple = ()) -> list[tuple[float, str, object]]
 
 class Faults:
     """``down(i, record)`` and ``up(i, t, action, **mark)`` are the supervisor's: what it does to a vehicle
-    whose agent goes down or comes back. ``cuts``: a cluster run's real link cuts (decisions D-C1)."""
+    whose agent goes down or comes back. ``cuts``: a cluster run's real link cuts (decisions D26)."""
 
     def __init__(self, faults: tuple, rec: Recorder, live: Liveliness, wall: bool,
                  down: Callable[[int, dict], None], up: Callable[..., None], cuts: CutLog):
@@ -99,7 +99,7 @@ class Faults:
     def _cut(self, c, t: float) -> None:
         """Bring agent c.id's interface down. Lockstep: simulated time waits until the network notices
         (the agent's liveliness goes when the Zenoh lease runs out), then the agent is down, as a
-        killed one is; wall clock: it goes down when liveliness says so (decisions D-C1)."""
+        killed one is; wall clock: it goes down when liveliness says so (decisions D26)."""
         log.warning("supervisor: fault: link of agent %d cut at t %.2f s", c.id, t)
         self.cuts.cut(c)
         if not self.wall:

@@ -1,4 +1,4 @@
-"""Live fault requests (the view's buttons; decisions D-V3) on ``request/fault``: each opened under the
+"""Live fault requests (the view's buttons; decisions D37) on ``request/fault``: each opened under the
 run's key like every frame, decoded, and checked against the run as it is now. A request that is
 unsigned, forged, replayed or malformed, or that cannot happen now, is refused and counted (kind
 ``fault_request``), never fatal, and does nothing."""

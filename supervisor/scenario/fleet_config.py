@@ -33,7 +33,7 @@ def own_path(sc: FleetScenario, a) -> WaypointPath | None:
     points = [start] + [p for p in a.own_path if p != start]
     if len(points) < 2:
         raise ScenarioError(f"{sc.name}: agents[{a.id}]: its goal is where it starts")
-    # the vehicle coasts to rest under its drag: its own goal slows down the same way (D-M4)
+    # the vehicle coasts to rest under its drag: its own goal slows down the same way (D31)
     rate = fleet_model(sc, a.id).coast_rate
     try:
         return WaypointPath(points, sc.agent_speed(a), turn_radius=turn, arrival_rate=rate)

@@ -97,7 +97,7 @@ class FleetDefaults(_Strict):
     terminal_R_scale: float = Field(300.0, gt=0)
     small_gain_k: float = Field(5000.0, ge=0)  # k_i of [5.91]; the thesis plots k' = 5000 (Fig. 5.16)
     filter_constant: float = Field(0.95, gt=0, lt=1)
-    # Symmetric conflicts (decisions D-M4): the goal moves this many R_min to the right while a
+    # Symmetric conflicts (decisions D31): the goal moves this many R_min to the right while a
     # neighbour's plan comes within 2 R_min (0: the plain potential) ...
     keep_right: float = Field(1.0, ge=0)
     # ... and an own path waits while its vehicle is more than this many R_min behind it.
@@ -189,7 +189,7 @@ class BurstSpec(_Strict):
 class LinkSpec(_Strict):
     """Either one directed link's emulated settings (from, to), overriding the network's defaults,
     or an agent's real link in `dnmpc cluster up` (agent): its interface goes down over each
-    ``cut`` interval of simulated time, and tbf caps it at ``bandwidth_kbit`` (decisions D-C1)."""
+    ``cut`` interval of simulated time, and tbf caps it at ``bandwidth_kbit`` (decisions D26)."""
 
     src: int | None = Field(None, alias="from")
     dst: int | None = Field(None, alias="to")
@@ -265,7 +265,7 @@ class FleetScenario(_Strict):
     seed: int = 0
     duration: float = Field(gt=0)
     r_min: float = Field(gt=0)
-    # The report's pass mark for the formation error (RMS after settling, m; decisions D-V2).
+    # The report's pass mark for the formation error (RMS after settling, m; decisions D36).
     formation_target: float = Field(1.0, gt=0)
     codec: str = "nn:8"
     reference: Reference | None = None  # the leader's path; needed when a leader has no own goal

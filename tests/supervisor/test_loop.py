@@ -60,7 +60,7 @@ def test_lockstep_over_memory_answers_every_instant_and_repeats_exactly(tmp_path
 
 def test_wall_mode_counts_every_instant_a_stalled_agent_misses(tmp_path):
     """Agent 2 stalls 0.55 s at its third instant: at T = 0.1 at least 5 instants pass unanswered
-    (a late control counted once before D-L3)."""
+    (a late control counted once before D22)."""
     def stall_agent_2(proc):
         if proc.cfg.id != 2:
             return

@@ -1,5 +1,5 @@
 """The agents' real links in a cluster run (`dnmpc cluster up`): what the supervisor cuts, when, and
-what the real network did meanwhile (decisions D-C1).
+what the real network did meanwhile (decisions D26).
 
 Each agent runs in a network namespace of its own; cutting its link brings the
 interface in that namespace down, restoring brings it up (supervisor/launch/netns.py).
