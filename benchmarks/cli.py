@@ -93,3 +93,15 @@ def bench_cluster(as_json: bool = typer.Option(False, "--json", help="Print one 
     require_root("dnmpc bench cluster")
     result = cluster.run()
     emit(result, as_json, cluster.describe(result))
+
+
+@bench_app.command("view")
+def bench_view(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    pairs: int = typer.Option(5, min=1, help="Pairs of runs without and with the view, alternated."),
+) -> None:
+    """What the live view costs a lockstep run: loop time with the view and a page attached, as a ratio."""
+    from benchmarks import view
+
+    result = view.run(pairs)
+    emit(result, as_json, view.table(result))

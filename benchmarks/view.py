@@ -75,3 +75,8 @@ def run(pairs: int = 5) -> dict:
             "loop_s_with": float(np.median([r["loop_s"] for r in runs if r["view"]])), "pair_ratios": ratios,
             "slowdown_ratio": ratio, "target_ratio_max": 1.10, "holds": ratio <= 1.10,
             "note": "runs alternated in one benchmark run on a machine shared with other work"}
+
+
+def table(r: dict) -> str:
+    return (f"loop {r['loop_s_without']:.2f} s without the view, {r['loop_s_with']:.2f} s with it (medians); "
+            f"median ratio of pairs x{r['slowdown_ratio']:.3f} (target <= 1.10: {'holds' if r['holds'] else 'FAILS'})")

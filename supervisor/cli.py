@@ -36,20 +36,6 @@ app.add_typer(bench_app, name="bench")
 app.add_typer(cluster_app, name="cluster")
 
 
-@bench_app.command("view")
-def bench_view(
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pairs: int = typer.Option(5, min=1, help="Pairs of runs without and with the view, alternated."),
-) -> None:
-    """What the live view costs a lockstep run: loop time with the view and a page attached, as a ratio."""
-    from benchmarks import view
-
-    r = view.run(pairs)
-    emit(r, as_json, f"loop {r['loop_s_without']:.2f} s without the view, {r['loop_s_with']:.2f} s with it "
-                     f"(medians); median ratio of pairs x{r['slowdown_ratio']:.3f} (target <= 1.10: "
-                     f"{'holds' if r['holds'] else 'FAILS'})")
-
-
 @app.command("design")
 def design_cmd(
     scenario: str = typer.Argument(..., help="Scenario TOML file."),
