@@ -35,15 +35,13 @@ class Boundary:
         if sender not in self.ids:
             self.rejections.add(kind, sender, Refusal.invalid, f"agent {sender} is not in the scenario")
             return None
-        try:
-            return kind, sender, self.opener.open(key, data)
-        except EnvelopeError as exc:
-            self.rejections.add(kind, sender, exc.reason, exc)
-            return None
+        message = self.open_from(key, data, kind, sender)
+        return None if message is None else (kind, sender, message)
 
-    def open_request(self, key: str, data: bytes, kind: str, sender: str) -> bytes | None:
-        """The message of a frame from a client that is no agent (a live fault request); None, counted
-        under ``kind`` and ``sender``, when it is refused: unsigned or forged in a keyed run, replayed."""
+    def open_from(self, key: str, data: bytes, kind: str, sender: object) -> bytes | None:
+        """The message of a frame, its sender named by the caller (an agent's id, or a client that is no
+        agent: a live fault request); None, counted under ``kind`` and ``sender``, when it is refused:
+        unsigned or forged in a keyed run, replayed, stale."""
         try:
             return self.opener.open(key, data)
         except EnvelopeError as exc:

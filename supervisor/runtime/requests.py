@@ -39,7 +39,7 @@ class FaultRequests:
         """The requests arrived since the last call that can be carried out now, oldest first."""
         out = []
         for key, data in self.inbox.drain():
-            message = self.boundary.open_request(key, data, KIND, SENDER)
+            message = self.boundary.open_from(key, data, KIND, SENDER)
             if message is None:
                 continue
             try:
