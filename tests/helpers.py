@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -66,3 +68,11 @@ def open_page(browser, url: str):
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     page.goto(url)
     return page, errors
+
+
+def until(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    """Wait for ``condition`` (polled every 10 ms) rather than for a fixed time; fail naming ``what``."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"{what}: not within {timeout} s"
+        time.sleep(0.01)
