@@ -141,10 +141,15 @@ def test_nothing_is_left_after_an_interrupted_run(tmp_path, how):
     assert len(s["processes"]) == 4 + router and not [q for q in s["processes"] if _alive(q["pid"])]
 
 
+# Not root, yet reading the checkout wherever it lies (a 0700 folder too): a user namespace of its own
+# makes us uid 65534 without CAP_SYS_ADMIN on the host, with our files still ours.
+NOT_ROOT = ["unshare", "--user"]
+
+
 def test_without_root_one_line_and_an_error():
     cmd = [sys.executable, "-m", "supervisor.cli", "cluster", "up", "scenarios/triangle.toml"]
     if os.geteuid() == 0:
-        cmd = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *cmd]
+        cmd = [*NOT_ROOT, *cmd]
     with tempfile.TemporaryDirectory() as home:  # nobody's, for matplotlib's cache
         os.chmod(home, 0o777)
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env={**os.environ, "HOME": home})

@@ -127,7 +127,8 @@ def test_a_live_run_is_not_swept():
 
 def test_without_root_one_line_and_an_error():
     code = "from supervisor.launch.netns import require_root; require_root('dnmpc cluster')"
-    p = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", sys.executable, "-c", code],
+    # unshare --user: uid 65534 without CAP_SYS_ADMIN on the host, the checkout still readable wherever it lies
+    p = subprocess.run(["unshare", "--user", sys.executable, "-c", code],
                        cwd=ROOT, capture_output=True, text=True, timeout=20)
     assert p.returncode != 0
     assert "NeedsRoot: dnmpc cluster: needs root" in p.stderr
