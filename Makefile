@@ -18,7 +18,8 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q -n auto --dist loadgroup
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not alone"
+	$(PY) -m pytest -q -m alone
 
 bench: $(STAMP)
 	.venv/bin/dnmpc bench codecs --json > benchmarks/results/codecs.json

@@ -134,6 +134,7 @@ def test_killing_an_agent_stops_the_run(tmp_path, triangle):
     assert "dnmpc up: agent 2 exited with code -9; stopping the run" in err
 
 
+@pytest.mark.alone  # beacon transit under test: a parallel worker's fleet beside it delays the beacons
 def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(triangle), "--clock", "wall",
                         "--rtf", "2", "--duration", "3", "--out", str(tmp_path / "run")], capture_output=True,
