@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 import os
-import resource
 import time
 
 import numpy as np
@@ -38,6 +37,7 @@ from bus.messages import (
     encode_control,
 )
 from bus.packet import PacketError
+from bus.phases import Phases, peak_rss_mb
 from bus.session import Tls, connector, open_session
 from bus.transport import Inbox, Transport, ZenohTransport
 
@@ -51,10 +51,6 @@ def process_age_s() -> float:
     ticks = os.sysconf("SC_CLK_TCK")
     start = int(open("/proc/self/stat").read().rsplit(")", 1)[1].split()[19]) / ticks
     return float(open("/proc/uptime").read().split()[0]) - start
-
-
-def peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 class _Process:
@@ -75,6 +71,11 @@ class _Process:
                      transport.watch_alive(keys.alive("supervisor"), self._on_supervisor)]
         self.token = transport.token(keys.alive("agent", cfg.id))
         self.last = (0, 0.0)  # step and reference time of the last measurement
+        # CPU by phase, timed around the agent's own calls: the pure Agent keeps no benchmark code
+        self.cpu, a = Phases(), self.agent
+        a.receive = self.cpu.timed("decode", a.receive)
+        a.controller.step = self.cpu.timed("solve", a.controller.step)
+        a.codec.encode = self.cpu.timed("encode", a.codec.encode)
 
     def _read(self, kind: str, key_expr: str, data: bytes, decode):
         """A message from the supervisor, opened and decoded; None (counted) if refused."""
@@ -166,6 +167,7 @@ class _Process:
 
     def run(self) -> int:
         silent = False
+        self.cpu.start()  # on the thread that runs the loop (in process: each agent's own)
         while True:
             m = self.next_measurement()
             if m is False:
@@ -191,10 +193,11 @@ def main(cfg: AgentConfig, key: bytes | None = None, tls: Tls | None = None) -> 
         proc = _Process(cfg, ZenohTransport(session), key)
         log.info("agent %d ready (pid %d)", cfg.id, os.getpid())
         code = proc.run()
+        cpu = proc.cpu.seconds()
         proc.close()
     counts = dict(proc.agent.counts)
     log.info("agent %d done: %s, refused %s, peak RSS %.0f MB", cfg.id, counts, proc.agent.rejections.summary(),
              peak_rss_mb())
     if code == 0:
-        events.emit(events.Done(id=cfg.id, counts=counts, rss_mb=peak_rss_mb()))
+        events.emit(events.Done(id=cfg.id, counts=counts, rss_mb=peak_rss_mb(), cpu_s=cpu))
     return code

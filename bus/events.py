@@ -33,11 +33,13 @@ class SafeStop(_Event):
 
 
 class Done(_Event):
-    """An agent stopped on the supervisor's stop message."""
+    """A process at the run's end: an agent stopped on the supervisor's stop message, or the supervisor
+    (id 0) with its summary written; its CPU seconds over the run by phase (bus/phases.py)."""
     event: Literal["done"] = "done"
     id: int
     counts: dict[str, int]
     rss_mb: float
+    cpu_s: dict[str, float] = {}
 
 
 class Progress(_Event):

@@ -96,7 +96,7 @@ class _Fleet:
             elif isinstance(e, events.FirstSolve):
                 self.measured.setdefault(pid, {})["first_solve_s"] = e.age_s
             elif isinstance(e, events.Done):
-                self.measured.setdefault(pid, {})["peak_rss_mb"] = e.rss_mb
+                self.measured.setdefault(pid, {}).update(peak_rss_mb=e.rss_mb, cpu_s=e.cpu_s)
 
     def _fault(self, e: events.FaultRequest) -> None:
         """SIGKILL an agent, or start it again, as the supervisor's schedule asks."""

@@ -79,6 +79,7 @@ class Process(_Part):
     exit_code: int | None = None  # None: still running when the summary was written
     first_solve_s: float | None = None  # an agent's, from its OS start, as it reported it
     peak_rss_mb: float | None = None
+    cpu_s: dict[str, float] | None = None  # CPU seconds of its run by phase, as it reported (bus/phases.py)
 
 
 class RealCut(_Part):

@@ -17,28 +17,24 @@ dynamics with zero-order-hold controls between instants.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
 import time
 
 from bus import events
-from bus.envelope import Refusal
 from bus.keys import RunKeys
-from bus.messages import (
-    Beacon,
-    Measurement,
-    encode_beacon,
-    encode_measurement,
-)
-from bus.packet import PacketError
+from bus.messages import Beacon, encode_beacon
+from bus.phases import Phases, peak_rss_mb
 from bus.session import Tls, connector, listener, open_session
-from bus.transport import Inbox, Transport, ZenohTransport
+from bus.transport import Transport, ZenohTransport
 from supervisor.reports.event_table import write_event_table
 from supervisor.reports.summary import write_summary
 from supervisor.runtime.boundary import Boundary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.controls import Controls, spread
+from supervisor.runtime.exchange import Exchange
 from supervisor.runtime.faults import READY_TIMEOUT_S, Faults
 from supervisor.runtime.liveliness import Liveliness
 from supervisor.runtime.network.emulator import Emulator
@@ -49,7 +45,6 @@ from supervisor.runtime.requests import FaultRequests
 
 log = logging.getLogger("dnmpc.supervisor")
 
-ANSWER_TIMEOUT_S = 30.0
 PROGRESS_EVERY_S = 5.0  # simulated seconds between progress lines
 BEACON_EVERY_S = 0.1  # wall mode: reference seconds between clock beacons
 
@@ -67,30 +62,30 @@ class Supervisor:
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
         self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec)
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
-        self.announced = {i: 0 for i in self.ids}  # deliveries published since the agent's last measurement
-        self.inbox = Inbox(transport, keys.plans(), keys.controls())
-        self.measure = {i: transport.publisher(keys.measure(i)) for i in self.ids}
-        self.deliver = {i: transport.publisher(keys.deliver(i)) for i in self.ids}
+        self.due_at = {p.id: p.sample_step(self.next_k[p.id], cfg.h) for p in cfg.plants}  # its fine step
         self.beacon = transport.publisher(keys.clock())
         self.live = Liveliness(transport, keys, set(self.ids), self.boundary.rejections)
         self.faults = Faults(cfg.faults, self.rec, self.live, self.wall, self._take_down, self._bring_up,
                              CutLog(cfg.real_links, self.net.stats))
         self.requests = FaultRequests(transport, keys, self.boundary, self.ids, self.net.links)  # the view's
         self.controls = Controls(cfg, self.plants, self.faults, self.rec, self.boundary)
+        self.exchange = Exchange(transport, keys, self.ids, self.wall, self.boundary, self.plants, self.net,
+                                 self.controls, self.faults, self.live)
         self.token = transport.token(keys.alive("supervisor"))  # agents watch it
         self.run0 = time.perf_counter()
         self.epoch = time.time()  # wall clock at reference time 0: what the agents' clocks run on (wall mode)
+        self.cpu = Phases()  # this thread's loop against the transport's threads
 
     # -- faults (decisions D18) --------------------------------------------------------------------
 
     def _take_down(self, i: int, record: dict) -> None:
         self.plants.u[i] = self.plants.safe(i)
-        self.announced[i] = 0
+        self.exchange.announced[i] = 0
         self.controls.awaiting.pop(i, None)
         self.faults.take_down(i, record)
 
     def _bring_up(self, i: int, t: float, action: str, **mark) -> None:
-        self.announced[i] = 0  # it takes only what is delivered from now on
+        self.exchange.announced[i] = 0  # it takes only what is delivered from now on
         self.faults.bring_up(i, t, action, **mark)
 
     def _requested(self, t: float) -> float:
@@ -111,50 +106,6 @@ class Supervisor:
                 stalled += self.faults.apply(kind, r, t, requested=True)
         return stalled
 
-    # -- messages ----------------------------------------------------------------------------------
-
-    def _handle(self, item, t: float, n: int) -> tuple[str, int]:
-        """A plan (carried along the graph) or a control (applied now); returns what it was. A refused
-        frame ("bad") answers nothing; an authentic one with invalid content is counted and dropped but
-        is its agent's answer (it will not send another: lockstep must not wait for one)."""
-        opened = self.boundary.open(*item)
-        if opened is None:
-            return "bad", -1
-        kind, sender, data = opened
-        if kind == "plan":
-            try:
-                self.net.carry(sender, data, t)
-            except PacketError as exc:
-                self.boundary.rejections.add("plan", sender, Refusal.invalid, exc)
-            return "plan", sender
-        return self.controls.handle(sender, data, t, n), sender
-
-    def _ask(self, due: list[int], t: float, n: int) -> None:
-        """Measurements to the agents due; in lockstep, wait until each has sent its plan and control."""
-        for i in due:
-            # wall: nothing is announced; the agent takes whatever has arrived
-            self.boundary.send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
-                step=n, t_ref=t, x=tuple(self.plants.measure(i)),
-                n_deliveries=0 if self.wall else self.announced[i])))
-            self.announced[i] = 0
-            self.faults.cuts.unreached(i)
-        if self.wall:
-            self.controls.asked(due, n)
-            return
-        waiting = {("plan", i) for i in due} | {("control", i) for i in due}
-        asked = time.monotonic()
-        while waiting:
-            item = self.inbox.get(timeout=0.2)
-            if item is not None:
-                waiting.discard(self._handle(item, t, n))
-                continue
-            for i in sorted({i for _, i in waiting} - self.live.watch()):  # died while solving
-                self.faults.lost(i, t)
-                waiting -= {("plan", i), ("control", i)}
-            if waiting and time.monotonic() - asked > ANSWER_TIMEOUT_S:
-                raise RuntimeError(f"supervisor: no answer from agents {sorted({i for _, i in waiting})} "
-                                   f"at t = {t:.2f} s")
-
     # -- the run -----------------------------------------------------------------------------------
 
     def _progress(self, t: float) -> None:
@@ -163,38 +114,45 @@ class Supervisor:
                                     min_separation=None if math.isinf(sep) else sep, lost=lost,
                                     packets=lost + self.net.stats["delivered"]))
 
+    def _pace(self, t: float, n: int) -> None:
+        """Wall clock: simulated time paced to the wall clock, whatever has arrived taken, beacons."""
+        cfg = self.cfg
+        ahead = self.run0 + t / cfg.rtf - time.perf_counter()
+        if ahead > 0:
+            time.sleep(ahead)
+        self.exchange.drain(t, n)
+        if n % round(BEACON_EVERY_S / cfg.h) == 0:  # lockstep needs none: each measurement is a beacon
+            self.boundary.send(self.beacon, self.keys.clock(), encode_beacon(Beacon(
+                seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t, epoch=self.epoch, rtf=cfg.rtf)))
+
+    def _due(self, n: int) -> list[int]:
+        """The agents whose sampling instant is fine step n (or passed), their next instants set."""
+        due = [i for i in self.ids if self.due_at[i] <= n]
+        for i in due:
+            self.next_k[i] += 1
+            self.due_at[i] = self.cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], self.cfg.h)
+        return [i for i in due if i not in self.faults.down]
+
     def _tick(self, n: int, n_steps: int) -> None:
         """Fine step n: beacons and arrivals (wall), faults, deliveries, the agents due, the plants."""
         cfg, t = self.cfg, n * self.cfg.h
-        if self.wall:  # pace simulated time to the wall clock, then take whatever has arrived
-            ahead = self.run0 + t / cfg.rtf - time.perf_counter()
-            if ahead > 0:
-                time.sleep(ahead)
-            for item in self.inbox.drain():
-                self._handle(item, t, n)
-            if n % round(BEACON_EVERY_S / cfg.h) == 0:  # lockstep needs none: each measurement is a beacon
-                self.boundary.send(self.beacon, self.keys.clock(), encode_beacon(Beacon(
-                    seq=n // round(BEACON_EVERY_S / cfg.h), t_ref=t, epoch=self.epoch, rtf=cfg.rtf)))
+        if self.wall:
+            self._pace(t, n)
         if n and n % round(PROGRESS_EVERY_S / cfg.h) == 0:
             self._progress(t)
         stalled = self._requested(t) + self.faults.act(t, self.ids)
         self.run0 += stalled  # wall clock: the world paused with the supervisor, the agents' clocks too
         self.epoch += stalled
-        for dst, data in self.net.release(t, self.faults.down):  # sealed now: the stamp is the delivery's
-            self.boundary.send(self.deliver[dst], self.keys.deliver(dst), data)
-            self.announced[dst] += 1
-            self.faults.cuts.unreached(dst)
-        due = [i for i in self.ids if cfg.plants[self.ids.index(i)].sample_step(self.next_k[i], cfg.h) <= n]
-        for i in due:
-            self.next_k[i] += 1
-        due = [i for i in due if i not in self.faults.down]
+        self.exchange.deliver(t)
+        due = self._due(n)
         if due and n < n_steps:
-            self._ask(due, t, n)
+            self.exchange.ask(due, t, n)
         if n % cfg.record_every == 0:
             self.rec.event("state", t=t, x={str(i): self.plants.x[i].tolist() for i in self.ids})
         self.plants.check()
         if n < n_steps:
             self.plants.step()
+        self.rec.flush()  # crash safety: every fine step's events are on disk before the next
 
     def run(self) -> dict:
         cfg, wall0 = self.cfg, time.perf_counter()
@@ -202,15 +160,15 @@ class Supervisor:
         log.info("supervisor: %d agents ready, running %.1f s (%s clock)", len(self.ids), cfg.duration, cfg.clock)
         self.rec.event("start", ids=self.ids, pid=os.getpid())
         n_steps = round(cfg.duration / cfg.h)
+        gc.freeze()  # what start-up built lives to the end: the collector need not walk it every step
         self.run0, self.epoch = time.perf_counter(), time.time()
+        self.cpu.start()
         for n in range(n_steps + 1):
             self._tick(n, n_steps)
+        gc.unfreeze()  # an in-process run's caller goes on
         t_end = n_steps * cfg.h
         self._progress(t_end)  # the end, for the progress bar
-        for i in self.ids:
-            self.boundary.send(self.measure[i], self.keys.measure(i), encode_measurement(Measurement(
-                step=n_steps, t_ref=t_end, x=tuple(self.plants.x[i]), n_deliveries=0, stop=True)))
-        self.inbox.close()
+        self.exchange.stop(n_steps, t_end)
         self.requests.close()
         self.live.close()
         self.token.undeclare()
@@ -236,12 +194,15 @@ def main(cfg: SupervisorConfig, key: bytes | None = None, tls: Tls | None = None
     (cfg.out / "summary.json").unlink(missing_ok=True)  # a run directory used before: never its old summary
     make = connector if cfg.through_router else listener
     with open_session(make(cfg.endpoint, tls=tls, lease_ms=cfg.lease_ms)) as session:
-        core = Supervisor(cfg, ZenohTransport(session), key).run()
+        sup = Supervisor(cfg, ZenohTransport(session), key)
+        core = sup.run()
+        cpu = sup.cpu.seconds()
     s = write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core,
                       [{"role": "supervisor", "id": 0, "pid": os.getpid()}])
     write_event_table(cfg.out)
     log.info("run %s: %.1f s simulated in %.1f s, min separation %.2f (R_min %s), collisions %d, packets %s",
              s.scenario, s.sim_time_s, s.wall_time_s, s.min_separation, s.r_min, s.collisions,
              s.packets.model_dump())
+    events.emit(events.Done(id=0, counts={}, rss_mb=peak_rss_mb(), cpu_s=cpu))
     events.emit(events.Summary(path=str(cfg.out / "summary.json"), complete=True))
     return 0

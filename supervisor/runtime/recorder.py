@@ -1,5 +1,5 @@
-"""The run's event log, written as the run goes: one JSON object per line, flushed per event,
-so a crash keeps everything up to it."""
+"""The run's event log, written as the run goes: one JSON object per line, flushed at the end of
+every fine step (one write for the step's events), so a crash keeps every step before it."""
 
 from __future__ import annotations
 
@@ -10,10 +10,14 @@ from pathlib import Path
 class Recorder:
     def __init__(self, path: Path):
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = path.open("w", buffering=1)  # line-buffered: one write per event reaches the file
+        self._f = path.open("w")
 
     def event(self, kind: str, **fields) -> None:
         self._f.write(json.dumps({"ev": kind, **fields}) + "\n")
+
+    def flush(self) -> None:
+        """The events so far reach the file (the supervisor calls it once per fine step)."""
+        self._f.flush()
 
     def close(self) -> None:
         self._f.close()

@@ -44,7 +44,7 @@ def supervisor_and_client(endpoint, tmp_path):
             yield sup, pub
         finally:
             sup.requests.close()
-            sup.inbox.close()
+            sup.exchange.inbox.close()
             sup.rec.close()
 
 

@@ -1,0 +1,47 @@
+"""CPU seconds of a process's run by phase (`dnmpc bench fleet` reads them from the summary).
+
+Phases are timed on the calling thread's CPU clock, so a phase is charged
+only what that thread computed, not the time it waited for a core on a busy
+machine. What the process's other threads spent (the transport's: Zenoh's
+callbacks and I/O) is the process's CPU less the main thread's.
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+from collections import Counter
+from collections.abc import Callable
+from functools import wraps
+
+
+class Phases:
+    def __init__(self):
+        self.spent: Counter[str] = Counter()
+        self.start()
+
+    def start(self) -> None:
+        """From now on: what came before (imports, start-up) is not the run's."""
+        self.spent.clear()
+        self._process0, self._thread0 = time.process_time(), time.thread_time()
+
+    def timed(self, phase: str, fn: Callable) -> Callable:
+        """``fn``, its calls' CPU time charged to ``phase``."""
+        @wraps(fn)
+        def run(*args, **kwargs):
+            t0 = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.spent[phase] += time.thread_time() - t0
+        return run
+
+    def seconds(self) -> dict[str, float]:
+        """Each phase, ``other`` (the rest of this thread), ``threads`` (the other threads) and ``total``."""
+        thread, total = time.thread_time() - self._thread0, time.process_time() - self._process0
+        return {**self.spent, "other": thread - sum(self.spent.values()), "threads": total - thread, "total": total}
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory so far (Linux: ru_maxrss in kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
