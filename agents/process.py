@@ -71,8 +71,10 @@ class _Process:
                      transport.watch_alive(keys.alive("supervisor"), self._on_supervisor)]
         self.token = transport.token(keys.alive("agent", cfg.id))
         self.last = (0, 0.0)  # step and reference time of the last measurement
-        # CPU by phase, timed around the agent's own calls: the pure Agent keeps no benchmark code
+        # CPU by phase, timed around the agent's own calls: the pure Agent keeps no benchmark code.
+        # "agent": the rest of its step (neighbours' plans resampled, goal, packet built).
         self.cpu, a = Phases(), self.agent
+        a.answer = self.cpu.timed("agent", a.answer)
         a.receive = self.cpu.timed("decode", a.receive)
         a.controller.step = self.cpu.timed("solve", a.controller.step)
         a.codec.encode = self.cpu.timed("encode", a.codec.encode)

@@ -75,6 +75,26 @@ def bench_transitions(
     emit(result, as_json, transitions.table(result))
 
 
+@bench_app.command("fleet")
+def bench_fleet(
+    agents: str = typer.Option("3,5,10,20,50", "--agents", help="Fleet sizes N (>= 3), comma separated."),
+    duration: float = typer.Option(20.0, "--duration", min=1.0, max=3600.0, help="Simulated seconds per run."),
+    codec: str = typer.Option(None, "--codec", help="Codec of every agent (default: the V's)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Lockstep `dnmpc up` runs of echelons of N AUVs: real-time factor, CPU by phase, against a lower bound."""
+    from benchmarks import fleet
+
+    try:
+        sizes = tuple(int(v) for v in agents.split(","))
+    except ValueError:
+        raise ValueError(f"--agents: expected comma-separated integers, got {agents!r}") from None
+    if any(n < 3 for n in sizes):
+        raise ValueError(f"--agents: every N must be >= 3, got {agents}")
+    result = fleet.run(sizes, duration, codec)
+    emit(result, as_json, fleet.table(result))
+
+
 @bench_app.command("agent")
 def bench_agent(as_json: bool = typer.Option(False, "--json", help="Print one JSON object.")) -> None:
     """Agent process start-to-first-solve time and peak memory, per codec."""

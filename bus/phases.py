@@ -2,8 +2,9 @@
 
 Phases are timed on the calling thread's CPU clock, so a phase is charged
 only what that thread computed, not the time it waited for a core on a busy
-machine. What the process's other threads spent (the transport's: Zenoh's
-callbacks and I/O) is the process's CPU less the main thread's.
+machine. A phase timed inside another is charged to itself only, not to both.
+What the process's other threads spent (the transport's: Zenoh's callbacks
+and I/O) is the process's CPU less the timing thread's.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from functools import wraps
 class Phases:
     def __init__(self):
         self.spent: Counter[str] = Counter()
+        self._inner: list[float] = []  # per phase running now, outermost first: what its inner phases took
         self.start()
 
     def start(self) -> None:
@@ -29,11 +31,15 @@ class Phases:
         """``fn``, its calls' CPU time charged to ``phase``."""
         @wraps(fn)
         def run(*args, **kwargs):
+            self._inner.append(0.0)
             t0 = time.thread_time()
             try:
                 return fn(*args, **kwargs)
             finally:
-                self.spent[phase] += time.thread_time() - t0
+                took = time.thread_time() - t0
+                self.spent[phase] += took - self._inner.pop()
+                if self._inner:
+                    self._inner[-1] += took
         return run
 
     def seconds(self) -> dict[str, float]:

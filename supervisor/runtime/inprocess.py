@@ -26,6 +26,11 @@ JOIN_S = 10.0  # an agent stops on the supervisor's stop message, at once
 
 def run_core(cfg: SupervisorConfig, agents: list[AgentConfig]) -> dict:
     """One lockstep run in this process; the supervisor's counters (its event log in cfg.out)."""
+    return run_processes(cfg, agents)[0]
+
+
+def run_processes(cfg: SupervisorConfig, agents: list[AgentConfig]) -> tuple[dict, list[_Process]]:
+    """run_core's counters and the agents' process loops as they ended (their CPU by phase)."""
     if cfg.clock != "lockstep":
         raise ValueError("in-process runs are lockstep only")
     if any(f.action in ("kill_agent", "kill_supervisor") for f in cfg.faults):
@@ -42,7 +47,7 @@ def run_core(cfg: SupervisorConfig, agents: list[AgentConfig]) -> dict:
         t.join(timeout=JOIN_S)
         if t.is_alive():
             raise RuntimeError(f"in-process run: {t.name} did not stop on the stop message")
-    return core
+    return core, procs
 
 
 def run(cfg: SupervisorConfig, agents: list[AgentConfig]) -> Summary:

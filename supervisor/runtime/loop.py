@@ -158,7 +158,7 @@ class Supervisor:
         cfg, wall0 = self.cfg, time.perf_counter()
         self.live.wait(set(self.ids), True, READY_TIMEOUT_S, "ready handshake")
         log.info("supervisor: %d agents ready, running %.1f s (%s clock)", len(self.ids), cfg.duration, cfg.clock)
-        self.rec.event("start", ids=self.ids, pid=os.getpid())
+        self.rec.event("start", ids=self.ids, pid=os.getpid(), wall=time.time())  # wall: the loop's time
         n_steps = round(cfg.duration / cfg.h)
         gc.freeze()  # what start-up built lives to the end: the collector need not walk it every step
         self.run0, self.epoch = time.perf_counter(), time.time()
@@ -172,7 +172,7 @@ class Supervisor:
         self.requests.close()
         self.live.close()
         self.token.undeclare()
-        self.rec.event("stop", t=t_end)
+        self.rec.event("stop", t=t_end, wall=time.time())
         self.rec.close()
         return self._core(t_end, time.perf_counter() - wall0)
 
