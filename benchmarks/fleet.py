@@ -46,12 +46,15 @@ RUN_TIMEOUT_S = 3600
 
 
 def echelon(n: int, codec: str | None = None) -> dict:
-    """The scenario document of an echelon of n >= 3 AUVs (n = 5: the V of scenarios/v5.toml)."""
+    """The scenario document of an echelon of n >= 3 AUVs: the V of scenarios/v5.toml for n = 5."""
     doc = read_document(V)
     if codec is not None:
         doc["codec"] = codec
-    if n == len(doc["agents"]):
-        return doc
+    return doc if n == len(doc["agents"]) else wings(doc, n)
+
+
+def wings(doc: dict, n: int) -> dict:
+    """The V's document with n agents: its leader, the others on its two wings."""
     leader = doc["agents"][0]
     heading, rest = leader["x0"][2], leader["x0"][3:]
     agents = [leader]

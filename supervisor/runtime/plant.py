@@ -3,8 +3,8 @@ instants, noisy measurements, and what the summary counts of them (separation, c
 
 The plants of one dynamics (same model, same true parameters) step together: one call of their
 CasADi step mapped over the group, which evaluates the same operations per vehicle as a call
-each, so the trajectories are bit for bit those of one call per vehicle, for a fifth of the cost
-at five vehicles (the call's overhead, not the arithmetic, dominates).
+each, so the trajectories are bit for bit those of one call per vehicle; at five vehicles the
+step costs a fifth as much (a call's overhead, not the arithmetic, dominated).
 """
 
 from __future__ import annotations
@@ -17,12 +17,35 @@ from agents.models.base import safe_input
 from supervisor.runtime.config import PlantSpec
 
 
-def _groups(specs: tuple[PlantSpec, ...]) -> list[tuple[object, list[int]]]:
-    """(the step mapped over the group, ids) per set of plants with the same step function."""
+class _Group:
+    """Plants of one step function, stepped by one call of it mapped over them, evaluated into
+    preallocated arrays (CasADi's buffer API: no conversion of numpy arrays per call, which cost
+    more than the integration)."""
+
+    def __init__(self, f, ids: list[int]):
+        self.ids, self.n = ids, f.size1_in(0)
+        mapped = f.map(len(ids))
+        self._buf, self._eval = mapped.buffer()  # the buffer must live as long as its trigger
+        self.x, self.u = np.zeros(mapped.nnz_in(0)), np.zeros(mapped.nnz_in(1))
+        self.out = np.zeros(mapped.nnz_out(0))
+        for k, a in enumerate((self.x, self.u)):
+            self._buf.set_arg(k, memoryview(a))
+        self._buf.set_res(0, memoryview(self.out))
+
+    def step(self, x: dict[int, np.ndarray], u: dict[int, np.ndarray]) -> None:
+        np.concatenate([x[i] for i in self.ids], out=self.x)  # column-major: one column per vehicle
+        np.concatenate([u[i] for i in self.ids], out=self.u)
+        self._eval()
+        for i, row in zip(self.ids, self.out.reshape(len(self.ids), self.n).copy(), strict=True):
+            x[i] = row
+
+
+def _groups(specs: tuple[PlantSpec, ...]) -> list[_Group]:
+    """The plants grouped by step function (the same model with the same true parameters)."""
     by_f: dict[str, list[PlantSpec]] = {}
     for p in specs:
         by_f.setdefault(p.plant.f.serialize(), []).append(p)
-    return [(ps[0].plant.f.map(len(ps)), [p.id for p in ps]) for ps in by_f.values()]
+    return [_Group(ps[0].plant.f, [p.id for p in ps]) for ps in by_f.values()]
 
 
 class Plants:
@@ -54,10 +77,8 @@ class Plants:
         return self.x[i] + self.noise_rng[i].normal(0.0, 1.0, self.x[i].size) * self.spec[i].noise
 
     def step(self) -> None:
-        for f, ids in self._groups:
-            xs = np.asarray(f(np.column_stack([self.x[i] for i in ids]), np.column_stack([self.u[i] for i in ids])))
-            for i, x in zip(ids, np.ascontiguousarray(xs.T), strict=True):
-                self.x[i] = x
+        for group in self._groups:
+            group.step(self.x, self.u)
 
     def check(self) -> None:
         """True distances against R_min and the constrained states against their boxes."""
