@@ -18,6 +18,17 @@ def emit(result: dict, as_json: bool, text: str) -> None:
         print(text)
 
 
+def fleet_sizes(agents: str, least: int) -> tuple[int, ...]:
+    """--agents: comma-separated fleet sizes, each at least ``least``."""
+    try:
+        sizes = tuple(int(v) for v in agents.split(","))
+    except ValueError:
+        raise ValueError(f"--agents: expected comma-separated integers, got {agents!r}") from None
+    if any(n < least for n in sizes):
+        raise ValueError(f"--agents: every N must be >= {least}, got {agents}")
+    return sizes
+
+
 @bench_app.command("codecs")
 def bench_codecs(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -65,13 +76,7 @@ def bench_transitions(
     """Labelled point-to-point transitions: success rate (95 % Wilson interval) per N, separation, fallbacks."""
     from benchmarks import transitions
 
-    try:
-        sizes = tuple(int(v) for v in agents.split(","))
-    except ValueError:
-        raise ValueError(f"--agents: expected comma-separated integers, got {agents!r}") from None
-    if any(n < 2 for n in sizes):
-        raise ValueError(f"--agents: every N must be >= 2, got {agents}")
-    result = transitions.run(sizes, trials, jobs, keep_right)
+    result = transitions.run(fleet_sizes(agents, 2), trials, jobs, keep_right)
     emit(result, as_json, transitions.table(result))
 
 
@@ -85,13 +90,7 @@ def bench_fleet(
     """Lockstep `dnmpc up` runs of echelons of N AUVs: real-time factor, CPU by phase, against a lower bound."""
     from benchmarks import fleet
 
-    try:
-        sizes = tuple(int(v) for v in agents.split(","))
-    except ValueError:
-        raise ValueError(f"--agents: expected comma-separated integers, got {agents!r}") from None
-    if any(n < 3 for n in sizes):
-        raise ValueError(f"--agents: every N must be >= 3, got {agents}")
-    result = fleet.run(sizes, duration, codec)
+    result = fleet.run(fleet_sizes(agents, 3), duration, codec)
     emit(result, as_json, fleet.table(result))
 
 
