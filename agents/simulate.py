@@ -62,58 +62,70 @@ def _predicted(z: np.ndarray, t: float, T: float):
     return interpolator(t + T * np.arange(len(z)), z)
 
 
+_PER_AGENT = ("inputs", "plans", "sources", "solve_ms", "iterations", "costs", "phi_exact", "slacks")
+_ARRAYS = ("inputs", "solve_ms", "iterations", "costs", "phi_exact", "slacks")
+
+
+def _neighbour_plans(a: SimAgent, agents: list[SimAgent], xs: list[np.ndarray],
+                     last_plans: list[np.ndarray | None], t: float, T: float) -> np.ndarray:
+    """Each neighbour's plan of the previous step on this agent's grid, tail recovered [5.22];
+    before a neighbour's first plan, its current output held."""
+    pb = a.controller.solver.problem
+    own = t + T * np.arange(pb.Np + 1)
+    neigh = np.zeros((pb.n_neighbours, pb.Np + 1, pb.model.nz))
+    for slot, j in enumerate(a.neighbours):
+        if last_plans[j] is None:
+            zj = agents[j].plant.outputs(xs[j][None, :], np.zeros((1, agents[j].plant.m)))[0]
+            traj = _predicted(zj[None, :], t, T)
+        else:
+            traj = _predicted(last_plans[j], t - T, T)
+        neigh[slot], _ = resample(traj, own)
+    return neigh
+
+
+def _plan_potential(sp: StepParams, pb, outputs: np.ndarray) -> float:
+    """The exact collision potential [5.26] of the plan followed, summed over the neighbours."""
+    if pb.collision is None:
+        return 0.0
+    rho = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x)
+    if sp.rho_w is not None:
+        rho = rho + np.asarray(sp.rho_w)
+    pos = list(pb.model.position)
+    return sum(exact_potential(outputs[:, pos], sp.neighbours[s][:, pos], rho, pb.collision)
+               for s in range(pb.n_neighbours))
+
+
 def simulate(agents: list[SimAgent], steps: int,
              observer: Callable[[int, int, StepParams], None] | None = None) -> SimResult:
     """Run ``steps`` sampling periods; ``observer(step, agent, params)`` sees every OCP posed."""
     T = agents[0].plant.T
     if any(abs(a.plant.T - T) > 1e-12 or abs(a.controller.solver.problem.model.T - T) > 1e-12 for a in agents):
         raise ValueError("simulate: every agent and plant must share one sampling time")
-    N = len(agents)
     xs = [np.asarray(a.x0, dtype=float) for a in agents]
     history = [list(xs)]
-    last_plans: list[np.ndarray | None] = [None] * N
-    res = SimResult(T=T, states=np.empty(0), inputs=[[] for _ in agents], plans=[[] for _ in agents],
-                    sources=[[] for _ in agents], solve_ms=[[] for _ in agents],
-                    iterations=[[] for _ in agents], costs=[[] for _ in agents], phi_exact=[[] for _ in agents],
-                    slacks=[[] for _ in agents])
+    last_plans: list[np.ndarray | None] = [None] * len(agents)
+    res = SimResult(T=T, states=np.empty(0), **{f: [[] for _ in agents] for f in _PER_AGENT})
     for k in range(steps):
         t = k * T
         new_plans = []
         for i, a in enumerate(agents):
             pb = a.controller.solver.problem
-            mdl = pb.model
-            own = t + T * np.arange(pb.Np + 1)
-            neigh = np.zeros((pb.n_neighbours, pb.Np + 1, mdl.nz))
-            for slot, j in enumerate(a.neighbours):
-                if last_plans[j] is None:  # no plan yet: predict from the current state
-                    zj = agents[j].plant.outputs(xs[j][None, :], np.zeros((1, agents[j].plant.m)))[0]
-                    traj = _predicted(zj[None, :], t, T)
-                else:
-                    traj = _predicted(last_plans[j], t - T, T)
-                neigh[slot], _ = resample(traj, own)
+            neigh = _neighbour_plans(a, agents, xs, last_plans, t, T) if pb.n_neighbours else None
             goal, u_ref = a.goal(t, last_plans)
-            sp = StepParams(x0=xs[i], goal=goal, u_ref=u_ref, neighbours=neigh if pb.n_neighbours else None,
-                            align=a.align, rho_x=a.rho_x, rho_w=a.rho_w)
+            sp = StepParams(x0=xs[i], goal=goal, u_ref=u_ref, neighbours=neigh, align=a.align,
+                            rho_x=a.rho_x, rho_w=a.rho_w)
             if observer is not None:
                 observer(k, i, sp)
             step = a.controller.step(sp)
             sol = step.solution
             new_plans.append(sol.outputs)
-            phi = 0.0
-            if pb.collision is not None:
-                rho = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x)
-                if sp.rho_w is not None:
-                    rho = rho + np.asarray(sp.rho_w)
-                pos = list(mdl.position)
-                phi = sum(exact_potential(sol.outputs[:, pos], neigh[s][:, pos], rho, pb.collision)
-                          for s in range(pb.n_neighbours))
             res.inputs[i].append(step.u)
             res.plans[i].append(sol.outputs)
             res.sources[i].append(str(step.source))
             res.solve_ms[i].append(step.solve_ms)
             res.iterations[i].append(step.iterations)
             res.costs[i].append(sol.cost if step.source is Source.optimal else np.nan)
-            res.phi_exact[i].append(phi)
+            res.phi_exact[i].append(_plan_potential(sp, pb, sol.outputs))
             res.slacks[i].append(sol.slack)
         for i, a in enumerate(agents):
             x_next = a.plant.step(xs[i], res.inputs[i][-1])
@@ -124,11 +136,7 @@ def simulate(agents: list[SimAgent], steps: int,
         history.append(list(xs))
     same_n = len({len(x) for x in xs}) == 1
     res.states = np.array(history) if same_n else np.array(history, dtype=object)
-    res.inputs = [np.array(u) for u in res.inputs]
-    res.solve_ms = [np.array(v) for v in res.solve_ms]
-    res.iterations = [np.array(v) for v in res.iterations]
-    res.costs = [np.array(v) for v in res.costs]
-    res.phi_exact = [np.array(v) for v in res.phi_exact]
-    res.slacks = [np.array(v) for v in res.slacks]
+    for f in _ARRAYS:
+        setattr(res, f, [np.array(v) for v in getattr(res, f)])
     res.counts = [dict(a.controller.counts) for a in agents]
     return res

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.controller import Controller
+from agents.design.admissible_set import Polytope
 from agents.design.controllable_set import ellipse_boundary, feasibility_lhs, feasible_region, one_step_set
 from agents.design.lipschitz import Measure, lipschitz_constants
-from agents.design.terminal_set import Polytope, TerminalDesign, design_terminal
+from agents.design.terminal_set import TerminalDesign, design_terminal
 from agents.design.tightening import rho_single, tighten_box
 from agents.models.base import VehicleModel
 from agents.ocp import OcpProblem, OcpSolver

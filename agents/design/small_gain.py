@@ -5,12 +5,9 @@ avoidance [5.91]:
 
     gamma_ij(s) = 1/(k_i + 1) * (L_gw^(Np-1) - 1)/(L_gw - 1) * L_qw L_gw * (s / lambda_min(Q^j))^(1/2)
 
-with collision avoidance [5.93]:
-
-    gamma'_ij(s) = 1/(k'_i + 1) * (1 + Phi_up) L_qw (L_gw^(Np-1) - 1) / (kappa_low^j (L_gw - 1))
-                   * (s / ((1 + Phi_low^j) lambda_min(Q^j)))^(1/2)
-
-The team is ISpS when V^i_t > max_j gamma_ij(V^j_t) for every agent [5.62],
+(the gain with collision avoidance [5.93] needs bounds of the potential that
+no run knows; the margins are judged with [5.91], decisions D16). The team
+is ISpS when V^i_t > max_j gamma_ij(V^j_t) for every agent [5.62],
 [5.80] and the graph has a spanning tree (Theorem 5.5.3).
 """
 
@@ -31,23 +28,12 @@ class GainConstants:
     L_gw: float
     L_qw: float
     Np: int
-    Phi_up: float = 0.0  # collision avoidance only
-    k_collision: float | None = None
 
 
 def gain(c: GainConstants, s, lambda_min_Qj: float) -> np.ndarray:
     """gamma_ij(s) [5.91]; the quotient is the geometric sum, finite at L_gw = 1."""
     s = np.asarray(s, dtype=float)
     return 1.0 / (c.k + 1) * geometric(c.L_gw, c.Np - 1) * c.L_qw * c.L_gw * np.sqrt(s / lambda_min_Qj)
-
-
-def gain_with_collision(c: GainConstants, s, lambda_min_Qj: float, Phi_low_j: float, kappa_low_j: float) -> np.ndarray:
-    """gamma'_ij(s) [5.93]."""
-    if c.k_collision is None:
-        raise ValueError("k_collision: needed for the gain with collision avoidance [5.93]")
-    s = np.asarray(s, dtype=float)
-    return (1.0 / (c.k_collision + 1) * (1 + c.Phi_up) * c.L_qw * geometric(c.L_gw, c.Np - 1) / kappa_low_j
-            * np.sqrt(s / ((1 + Phi_low_j) * lambda_min_Qj)))
 
 
 def margins(V: np.ndarray, neighbours: dict[int, list[int]], gains: dict[tuple[int, int], callable]) -> np.ndarray:
@@ -89,10 +75,3 @@ def strongly_connected(adjacency: np.ndarray) -> bool:
     A = np.asarray(adjacency)
     return bool(reachable(A, 0).all() and reachable(A.T, 0).all())
 
-
-def laplacian(adjacency: np.ndarray) -> np.ndarray:
-    """L = D - Gamma, D the in-degree matrix (row sums) (Section 11)."""
-    A = np.asarray(adjacency, dtype=float)
-    if np.any(np.diag(A) != 0):
-        raise ValueError("graph: self loops are not allowed")
-    return np.diag(A.sum(axis=1)) - A

@@ -64,13 +64,6 @@ class VehicleModel:
     def step(self, x, u) -> np.ndarray:
         return np.asarray(self.f(x, u)).ravel()
 
-    def rollout(self, x0, us) -> np.ndarray:
-        """States x_0..x_N under inputs u_0..u_{N-1} (rows)."""
-        xs = [np.asarray(x0, dtype=float)]
-        for u in us:
-            xs.append(self.step(xs[-1], u))
-        return np.array(xs)
-
     def outputs(self, xs, us) -> np.ndarray:
         """Fleet outputs of states (rows); the input of the last state repeats the last input."""
         us = np.asarray(us, dtype=float)

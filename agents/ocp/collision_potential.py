@@ -81,24 +81,3 @@ def weighted_mean_distance(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray, sp
     lam = filter_weight(d - d.min(), spec)
     return float(np.sum(lam * d) / np.sum(lam))
 
-
-def design_filter_constant(Np: int, r_x: float, L_hx: float, L_qx: float, L_hf: float,
-                           r_min: float, v_max: float, b: float = 2.0, default: float = 0.95) -> float:
-    """Corollary 1 [5.72]: r = (b a_t)^(-1/(Np-1)) with
-
-        a_t = r_x / ( ((Np-1)(L_hx + L_qx) + L_hf) (Np R_min + Np (Np-1) v_max) ),
-
-    so that lambda_max / lambda_min = r^-(Np-1) = b a_t exceeds a_t, which keeps
-    the cost gradient pointing away from the collision with practical
-    stability. When b a_t <= 1 every r in (0, 1) already gives a ratio above
-    a_t, and the scenario's ``default`` is kept; a designed r is never weaker
-    (closer to 1) than the default (docs/decisions.md D8).
-    """
-    if Np < 2:
-        raise ValueError(f"Np: the filter design needs Np >= 2, got {Np}")
-    if not b > 1:
-        raise ValueError(f"b: must be > 1, got {b}")
-    a_t = r_x / (((Np - 1) * (L_hx + L_qx) + L_hf) * (Np * r_min + Np * (Np - 1) * v_max))
-    if b * a_t <= 1.0:
-        return default
-    return min(default, (b * a_t) ** (-1.0 / (Np - 1)))

@@ -12,6 +12,7 @@ transitions` for its Monte Carlo and by the tests of the run loop.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 from agents.agent import AgentConfig
 from agents.process import _Process
@@ -24,15 +25,20 @@ from supervisor.runtime.loop import Supervisor
 JOIN_S = 10.0  # an agent stops on the supervisor's stop message, at once
 
 
-def run_core(cfg: SupervisorConfig, agents: list[AgentConfig]) -> dict:
-    """One lockstep run in this process; the supervisor's counters (its event log in cfg.out)."""
-    if cfg.clock != "lockstep":
-        raise ValueError("in-process runs are lockstep only")
+def run_core(cfg: SupervisorConfig, agents: list[AgentConfig],
+             adjust: Callable[[_Process], None] | None = None) -> dict:
+    """One run in this process; the supervisor's counters (its event log in cfg.out).
+
+    Lockstep reproduces `dnmpc up`; a wall-clock run here serves the tests of the loop's wall
+    mode only (the agents share one interpreter). ``adjust(process)`` may alter an agent first."""
     if any(f.action in ("kill_agent", "kill_supervisor") for f in cfg.faults):
         raise ValueError("in-process runs have no processes to kill: use `dnmpc up`")
     cfg.out.mkdir(parents=True, exist_ok=True)
     hub = MemoryTransport()
     procs = [_Process(a, hub) for a in agents]
+    for p in procs:
+        if adjust is not None:
+            adjust(p)
     threads = [threading.Thread(target=p.run, daemon=True, name=f"agent {a.id}")
                for p, a in zip(procs, agents, strict=True)]
     for t in threads:
@@ -47,5 +53,7 @@ def run_core(cfg: SupervisorConfig, agents: list[AgentConfig]) -> dict:
 
 def run(cfg: SupervisorConfig, agents: list[AgentConfig]) -> Summary:
     """One lockstep run in this process; its summary, written to cfg.out like `dnmpc up`'s."""
+    if cfg.clock != "lockstep":
+        raise ValueError("in-process runs are lockstep only")
     core = run_core(cfg, agents)
     return write_summary(cfg.out, cfg.scenario, cfg.seed, cfg.clock, core, [])

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from supervisor.scenario.schema import FleetScenario, Scenario, ScenarioError
+from supervisor.scenario.design_schema import Scenario
+from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 
 def read_document(path: str | Path) -> dict:

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from supervisor.scenario.schema import FleetAgent, FleetScenario, Scenario, ScenarioError
+from supervisor.scenario.design_schema import Scenario
+from supervisor.scenario.schema import FleetAgent, FleetScenario, ScenarioError
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
-"""Scenario files (TOML), validated once at load; a bad field is one line naming it.
+"""Fleet scenario files (TOML), validated once at load; a bad field is one line naming it.
 
-This schema covers single-system design scenarios (scenarios/oscillator.toml);
-fleet scenarios extend it with agents, graph, formation and network.
+Examples 5.6.1 and 5.6.2: agents, graph, formation, network (its section in
+supervisor/scenario/network_schema.py), faults. Single-system design
+scenarios are supervisor/scenario/design_schema.py.
 """
 
 from __future__ import annotations
@@ -10,78 +11,18 @@ import itertools
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from agents.design.lipschitz import Measure
-
-
-class _Strict(BaseModel):
-    # Finite numbers everywhere: an inf or NaN in a scenario is a typo, never a setting.
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class AgentSpec(_Strict):
-    model: str
-    params: dict = Field(default_factory=dict)
-    plant: dict = Field(default_factory=dict)  # parameter overrides of the "true" plant
-    T: float = Field(gt=0)
-    Np: int = Field(ge=1)
-    Nc: int = Field(ge=1)
-    Q: list[float]
-    R: list[float]
-    S: list[float] = Field(default_factory=list)
-    x0: list[float]
-
-    @field_validator("Nc")
-    @classmethod
-    def _nc(cls, v, info):
-        if "Np" in info.data and v > info.data["Np"]:
-            raise ValueError(f"must not exceed Np = {info.data['Np']}")
-        return v
-
-
-class DesignSpec(_Strict):
-    xi_x: float = Field(ge=0)
-    xi_w: float = Field(ge=0)
-    e_x_rel: float = Field(ge=0)
-    e_w_rel: float = Field(ge=0)
-    L_fw: float = Field(ge=0)
-    L_gw: float = Field(ge=0)
-    w_max: list[float]
-    lipschitz_measure: Measure = Measure.norm
-    S_tilde_factor: float = Field(ge=0)
-    terminal_level: float = Field(gt=0)
-    M_x_max: list[float]
-    M_u_max: list[float]
-    boundary_points: int = Field(ge=4, le=720)
-
-
-class DisturbanceSpec(_Strict):
-    decay: float = Field(ge=0, lt=1)
-    phi_max: float = Field(ge=0)
-
-
-class OnlineSpec(_Strict):
-    steps: int = Field(ge=1)
-
-
-class Scenario(_Strict):
-    name: str
-    seed: int = 0
-    agent: AgentSpec
-    design: DesignSpec
-    disturbance: DisturbanceSpec
-    online: OnlineSpec
+from supervisor.scenario.network_schema import LinkSpec, Network
+from supervisor.scenario.section import Section
 
 
 class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names the file and the field."""
 
 
-# ---- fleet scenarios (Examples 5.6.1, 5.6.2) --------------------------------------------
 
-
-class FleetDefaults(_Strict):
+class FleetDefaults(Section):
     model: str = "auv"
     params: dict = Field(default_factory=dict)
     plant: dict = Field(default_factory=dict)  # the TRUE plant's parameter overrides (model mismatch)
@@ -104,14 +45,14 @@ class FleetDefaults(_Strict):
     leash: float = Field(1.0, gt=0)
 
 
-class ClockSpec(_Strict):
+class ClockSpec(Section):
     """The agent's own clock: local = (1 + drift) reference + offset."""
 
     offset: float = 0.0
     drift: float = Field(0.0, gt=-0.1, lt=0.1)
 
 
-class FleetAgent(_Strict):
+class FleetAgent(Section):
     id: int = Field(ge=0)
     clock: ClockSpec = Field(default_factory=ClockSpec)
     role: str = Field("follower", pattern="^(leader|follower)$")
@@ -145,7 +86,7 @@ class FleetAgent(_Strict):
         return [self.goal] if self.goal is not None else self.waypoints
 
 
-class Reconfigure(_Strict):
+class Reconfigure(Section):
     """From t on, the formation's slots (relative to the leader) of the agents named, by id."""
 
     t: float = Field(gt=0)
@@ -160,85 +101,18 @@ class Reconfigure(_Strict):
         return v
 
 
-class Reference(_Strict):
+class Reference(Section):
     waypoints: list[list[float]] = Field(min_length=2)
     speed: float = Field(gt=0)
     turn_radius: float = Field(0.0, ge=0)  # corners rounded by arcs of this radius; 0: sharp (decisions D17)
 
 
-class Graph(_Strict):
+class Graph(Section):
     undirected: list[list[int]] = Field(default_factory=list)
     directed: list[list[int]] = Field(default_factory=list)  # [from, to]
 
 
-class Delay(_Strict):
-    dist: str = Field("uniform", pattern="^(uniform|normal|pareto|constant)$")
-    low: float = Field(0.0, ge=0)
-    high: float = Field(0.0, ge=0)
-
-
-class BurstSpec(_Strict):
-    """Gilbert-Elliott burst loss: transition probabilities per packet, loss in each state."""
-
-    p_gb: float = Field(ge=0, le=1)
-    p_bg: float = Field(ge=0, le=1)
-    loss_good: float = Field(0.0, ge=0, le=1)
-    loss_bad: float = Field(1.0, ge=0, le=1)
-
-
-class LinkSpec(_Strict):
-    """Either one directed link's emulated settings (from, to), overriding the network's defaults,
-    or an agent's real link in `dnmpc cluster up` (agent): its interface goes down over each
-    ``cut`` interval of simulated time, and tbf caps it at ``bandwidth_kbit`` (decisions D26)."""
-
-    src: int | None = Field(None, alias="from")
-    dst: int | None = Field(None, alias="to")
-    delay: Delay | None = None
-    loss: float | None = Field(None, ge=0, le=1)
-    burst: BurstSpec | None = None
-    down: list[list[float]] = Field(default_factory=list)  # [[start, end], ...] s
-    agent: int | None = None
-    cut: list[list[float]] = Field(default_factory=list)  # [[start, end], ...] s
-    bandwidth_kbit: float | None = Field(None, gt=0)
-
-    @model_validator(mode="after")
-    def _kind(self):
-        emulated = self.delay, self.loss, self.burst, self.down or None
-        if self.agent is None:
-            if self.src is None or self.dst is None:
-                raise ValueError("a link needs from and to (an emulated link) or agent (a real one)")
-            if self.cut or self.bandwidth_kbit is not None:
-                raise ValueError("cut and bandwidth_kbit belong to an agent's real link: agent = I, no from/to")
-        elif self.src is not None or self.dst is not None or any(v is not None for v in emulated):
-            raise ValueError(f"agent {self.agent}'s real link takes only cut and bandwidth_kbit "
-                             "(from/to, delay, loss, burst, down are an emulated link's)")
-        for k, iv in enumerate(self.cut):
-            if len(iv) != 2 or not 0 <= iv[0] < iv[1]:
-                raise ValueError(f"cut.{k}: expected [start, end] with 0 <= start < end, got {iv}")
-            if k and iv[0] < self.cut[k - 1][1]:
-                raise ValueError(f"cut.{k}: {iv} starts before the previous cut ends")
-        return self
-
-
-class Partition(_Strict):
-    """From start to end, packets cross only within a group."""
-
-    start: float = Field(ge=0)
-    end: float = Field(gt=0)
-    groups: list[list[int]] = Field(min_length=2)
-
-
-class Network(_Strict):
-    v_max: float = Field(gt=0)  # Delta_bar = r_min / v_max [5.23] unless threshold is given
-    threshold: float | None = Field(None, gt=0)
-    delay: Delay = Field(default_factory=Delay)
-    loss: float = Field(0.0, ge=0, le=1)  # independent random loss per packet
-    burst: BurstSpec | None = None  # on every link unless a link says otherwise
-    links: list[LinkSpec] = Field(default_factory=list)
-    partitions: list[Partition] = Field(default_factory=list)
-
-
-class Uncertainty(_Strict):
+class Uncertainty(Section):
     xi_N: float = Field(0.0, ge=0)
     xi_x: float = Field(0.0, ge=0)
     e_x: float = Field(0.0, ge=0)
@@ -247,7 +121,7 @@ class Uncertainty(_Strict):
     constraint_margin: float = Field(0.0, ge=0)
 
 
-class Fault(_Strict):
+class Fault(Section):
     """A scheduled failure at simulated time t (the run's network faults are network.partitions and
     network.links[].down). kill_agent: SIGKILL the agent's process (optionally restarted at
     restart_at: it rejoins the fleet); stall_supervisor: the supervisor stops answering for
@@ -260,7 +134,7 @@ class Fault(_Strict):
     seconds: float = Field(5.0, gt=0)
 
 
-class FleetScenario(_Strict):
+class FleetScenario(Section):
     name: str
     seed: int = 0
     duration: float = Field(gt=0)

@@ -1,4 +1,4 @@
-"""Collision potential [5.24]-[5.28]: weights, exact definition, smooth surrogate, filter design."""
+"""Collision potential [5.24]-[5.28]: weights, exact definition, smooth surrogate."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from agents.ocp.collision_potential import (
     MEAN_FLOOR,
-    design_filter_constant,
     exact_distances,
     exact_potential,
     filter_weight,
@@ -71,20 +70,6 @@ def test_smooth_potential_converges_to_exact():
     floor = MEAN_FLOOR * 5.0 / weighted_mean_distance(p_i, p_j, rho, CollisionSpec(r_min=5.0))
     assert errs[-1] == pytest.approx(floor, rel=1e-2)
     assert all(a >= b for a, b in zip(errs, errs[1:], strict=False)) and errs[0] > 2 * errs[-1]
-
-
-def test_filter_design_corollary_1():
-    """[5.72]: with b a_t > 1 the geometric filter's lambda_max / lambda_min equals b a_t."""
-    Np, b = 20, 2.0
-    kw = dict(Np=Np, L_hx=0.01, L_qx=0.01, L_hf=0.01, r_min=5.0, v_max=3.0)
-    denom = ((Np - 1) * 0.02 + 0.01) * (Np * 5.0 + Np * (Np - 1) * 3.0)
-    r_x = 50.0 * denom  # a_t = 50
-    r = design_filter_constant(r_x=r_x, b=b, default=0.999, **kw)
-    assert r ** (-(Np - 1)) == pytest.approx(b * 50.0, rel=1e-12)
-    # A small a_t is met by any r < 1: the default stays.
-    assert design_filter_constant(r_x=1e-6, b=b, default=0.95, **kw) == 0.95
-    with pytest.raises(ValueError, match="b: must be > 1"):
-        design_filter_constant(r_x=1.0, b=1.0, **kw)
 
 
 @pytest.mark.parametrize("kwargs,match", [({"r_min": 0}, "r_min"), ({"filter_constant": 1.0}, "filter_constant"),

@@ -86,7 +86,10 @@ def test_the_trim_input_holds_the_cruise_speed_straight_ahead(name):
     v = 2.0
     x0 = np.array([0.0, 0.0, 0.0, v, 0.0, 0.0])[: mdl.n]
     us = [mdl.cruise_input(v)] * 50
-    z = mdl.outputs(mdl.rollout(x0, us), us)
+    xs = [x0]
+    for u in us:
+        xs.append(mdl.step(xs[-1], u))
+    z = mdl.outputs(np.array(xs), us)
     np.testing.assert_allclose(np.hypot(z[:, 3], z[:, 4]), v, rtol=1e-9)
     np.testing.assert_allclose(z[:, 2], 0.0, atol=1e-12)
     np.testing.assert_allclose(mdl.planar(z)[-1], [v * 50 * 0.1, 0.0], rtol=1e-9)

@@ -9,10 +9,11 @@ import sys
 import numpy as np
 import pytest
 
+from agents.design.admissible_set import Polytope, vertex_systems
 from agents.design.controllable_set import feasibility_lhs
 from agents.design.pipeline import design
-from agents.design.small_gain import GainConstants, gain, has_spanning_tree, laplacian, margins, strongly_connected
-from agents.design.terminal_set import LMI_TOL, Polytope, accepted, terminal_lmi, vertex_systems
+from agents.design.small_gain import GainConstants, gain, has_spanning_tree, margins, strongly_connected
+from agents.design.terminal_lmi import LMI_TOL, accepted, terminal_lmi
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
 from supervisor.scenario.files import load_any, load_scenario
 from supervisor.scenario.resolve import design_inputs
@@ -149,7 +150,6 @@ def test_graph_checks_on_the_thesis_graphs():
     v5[3, 1] = v5[4, 2] = v5[3, 4] = v5[4, 3] = 1  # row i receives from column j
     assert has_spanning_tree(v5, 0) and not strongly_connected(v5)
     assert not has_spanning_tree(v5, 3)  # 3 reaches only 4
-    np.testing.assert_allclose(laplacian(v5).sum(axis=1), 0.0)
 
 
 def test_design_cli_json(tmp_path):

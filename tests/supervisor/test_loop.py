@@ -16,7 +16,7 @@ from bus.envelope import Opener, Sealer
 from bus.keys import RunKeys
 from bus.messages import SUPERVISOR_LOST, Measurement, decode_control, encode_measurement
 from bus.transport import Inbox, MemoryTransport
-from supervisor.runtime.loop import Supervisor
+from supervisor.runtime.inprocess import run_core
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.files import load_any, load_fleet
 from supervisor.scenario.fleet_config import agent_config, supervisor_config
@@ -31,19 +31,9 @@ def run_fleet(tmp_path: Path, duration: float, clock: str = "lockstep", wrap=Non
     counters and event log; ``wrap(proc)`` may alter an agent."""
     tmp_path.mkdir(parents=True, exist_ok=True)
     sc = load_fleet(scenario or lean(tmp_path, "scenarios/triangle.toml"))
-    hub = MemoryTransport()
-    procs = [_Process(agent_config(sc, a.id, "memory", RUN), hub) for a in sc.agents]
-    for p in procs:
-        if wrap is not None:
-            wrap(p)
-    threads = [threading.Thread(target=p.run, daemon=True) for p in procs]
-    for t in threads:
-        t.start()
     out = tmp_path / "run"
-    core = Supervisor(supervisor_config(sc, "memory", RUN, out, sc.seed, duration, clock), hub).run()
-    for t in threads:
-        t.join(timeout=10)
-        assert not t.is_alive(), "an agent did not stop on the stop message"
+    core = run_core(supervisor_config(sc, "memory", RUN, out, sc.seed, duration, clock),
+                    [agent_config(sc, a.id, "memory", RUN) for a in sc.agents], wrap)
     return core, read_events(out / "events.jsonl")
 
 
