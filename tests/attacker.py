@@ -48,13 +48,37 @@ def measurement(x: list[float], stop: bool = False) -> bytes:
     return msgpack.packb([3, "m", 1, 0.1, x, 0, stop])
 
 
-def main(endpoint: str) -> int:
+def client_config(endpoint: str) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("connect/exit_on_failure", "false")  # the run may not listen yet: wait for it
     conf.insert_json5("connect/timeout_ms", "60000")
+    return conf
+
+
+def forge(put) -> None:
+    """One round of forged frames, each ``put(kind, key, data)``."""
+    full = [50.0, 50.0]
+    put("control", "control/1", envelope(control(full)))  # full thrust, a made-up tag
+    put("control", "control/1", control(full))  # no envelope at all
+    put("control", "control/9", envelope(control(full)))  # an agent the scenario does not have
+    put("control", "control/1", envelope(control([1.0, 1.0, 1.0])))  # three inputs
+    put("control", "control/2", envelope(control([1.0])))  # one input
+    put("plan", "plan/x", envelope(packet(1)))  # a key without an agent id
+    put("plan", "plan/1", envelope(packet(1)))  # a fresh "leader" plan
+    put("measure", "measure/2", envelope(measurement([0.0] * 6)))
+    put("measure", "measure/3", envelope(measurement([0.0] * 6, stop=True)))  # "stop"
+    put("measure", "measure/2", measurement([0.0] * 3))  # three states, no envelope
+    put("deliver", "deliver/2", envelope(packet(1)))  # a fresh leader plan, delivered
+    put("deliver", "deliver/3", envelope(packet(1, n=3)))  # a plan of three states
+    put("clock", "clock", envelope(msgpack.packb([3, "b", 1, 0.0, 0.0, 100.0])))
+    put("garbage", "control/3", os.urandom(64))
+
+
+def main(endpoint: str) -> int:
+    conf = client_config(endpoint)
     sent: Counter[str] = Counter()
     overheard: list[tuple[str, bytes]] = []
     mine: set[bytes] = set()  # digests of what we sent: our own puts come back to our subscriber
@@ -88,21 +112,7 @@ def main(endpoint: str) -> int:
         replayed = 0
         k = 0
         while time.monotonic() - heard["last"] < QUIET_S and time.monotonic() - start < MAX_S:
-            full = [50.0, 50.0]
-            put("control", "control/1", envelope(control(full)))  # full thrust, a made-up tag
-            put("control", "control/1", control(full))  # no envelope at all
-            put("control", "control/9", envelope(control(full)))  # an agent the scenario does not have
-            put("control", "control/1", envelope(control([1.0, 1.0, 1.0])))  # three inputs
-            put("control", "control/2", envelope(control([1.0])))  # one input
-            put("plan", "plan/x", envelope(packet(1)))  # a key without an agent id
-            put("plan", "plan/1", envelope(packet(1)))  # a fresh "leader" plan
-            put("measure", "measure/2", envelope(measurement([0.0] * 6)))
-            put("measure", "measure/3", envelope(measurement([0.0] * 6, stop=True)))  # "stop"
-            put("measure", "measure/2", measurement([0.0] * 3))  # three states, no envelope
-            put("deliver", "deliver/2", envelope(packet(1)))  # a fresh leader plan, delivered
-            put("deliver", "deliver/3", envelope(packet(1, n=3)))  # a plan of three states
-            put("clock", "clock", envelope(msgpack.packb([3, "b", 1, 0.0, 0.0, 100.0])))
-            put("garbage", "control/3", os.urandom(64))
+            forge(put)
             if k == 10:
                 put("garbage", "plan/2", os.urandom(5 << 20))  # 5 MB
                 impostor.undeclare()  # its end must not look like agent 2's death

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from bus.session import free_endpoint
+from tests.helpers import lean
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -30,20 +31,30 @@ def browser():
         b.close()
 
 
+def lean_triangle(tmp_path_factory) -> Path:
+    """The triangle on nnlm:8 (the codec is not what these runs test), one copy per session."""
+    path = tmp_path_factory.getbasetemp() / "lean" / "triangle.toml"
+    if not path.exists():
+        path.parent.mkdir(exist_ok=True)
+        lean(path.parent, "scenarios/triangle.toml")
+    return path
+
+
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
-    """A one-cell sweep of the triangle's first 3 s, seed 1: `dnmpc up` in its own process."""
+    """A one-cell sweep of the triangle's first 3 s (nnlm:8), seed 1: `dnmpc up` in its own process."""
     import dnmpc
 
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
+    return out, dnmpc.sweep(str(lean_triangle(tmp_path_factory)), {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
 
 
 @pytest.fixture(scope="session")
 def triangle_run(tmp_path_factory):
-    """The triangle's first 3 s (seed 1) through the Python API: the supervisor and three agent processes."""
+    """The triangle's first 3 s (nnlm:8, seed 1) through the Python API: the supervisor and three agent
+    processes."""
     import dnmpc
 
     out = tmp_path_factory.mktemp("api") / "triangle"
-    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
+    return dnmpc.run(dnmpc.Scenario.load(lean_triangle(tmp_path_factory)).with_(duration=3.0), seed=1, out=out,
                      progress=False)

@@ -157,27 +157,28 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     assert 0 < s["clock_sync"]["offset_error_max"] < 0.2 * 0.1
 
 
-FAULTS = """
+KILL_T, RESTART_T, STALL_T, STALL_S, RUN_S = 2.0, 4.0, 5.0, 2.0, 6.0  # the stall outlasts the 1.5 s timeout
+FAULTS = f"""
 [[faults]]
-t = 3.0
+t = {KILL_T}
 action = "kill_agent"
 id = 3
-restart_at = 6.0
+restart_at = {RESTART_T}
 
 [[faults]]
-t = 8.0
+t = {STALL_T}
 action = "stall_supervisor"
-seconds = 3.0
+seconds = {STALL_S}
 """
 
 
 def test_scheduled_kill_restart_and_supervisor_stall(tmp_path, triangle):
-    """Agent 3 is SIGKILLed at 3 s and started again at 6 s; the supervisor stalls at 8 s for longer
+    """Agent 3 is SIGKILLed at 2 s and started again at 4 s; the supervisor stalls at 5 s for longer
     than the agents' timeout. The fleet stays apart, the summary records it all."""
     scenario = scenario_variant(tmp_path, str(triangle), "[uncertainty]", FAULTS + "\n[uncertainty]")
     scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nnlm:8"',
                                 'codec = "nnlm:8"\nsupervisor_timeout = 1.5', name="faults.toml")
-    r = up(str(scenario), tmp_path / "run", 10.0)
+    r = up(str(scenario), tmp_path / "run", RUN_S)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     events = read_events(tmp_path / "run" / "events.jsonl")
@@ -186,22 +187,22 @@ def test_scheduled_kill_restart_and_supervisor_stall(tmp_path, triangle):
     threes = [p for p in s["processes"] if p["role"] == "agent" and p["id"] == 3]
     assert [p["pid"] for p in threes] == [kill["pid"], restart["pid"]] and kill["pid"] != restart["pid"]
     assert threes[0]["exit_code"] == -signal.SIGKILL and threes[1]["exit_code"] == 0
-    assert (kill["t"], restart["t"]) == pytest.approx((3.0, 6.0))
+    assert (kill["t"], restart["t"]) == pytest.approx((KILL_T, RESTART_T))
     assert 0 < restart["rejoin_s"] <= 2 * 0.1  # within two of its sampling times
     t3 = [e["t"] for e in events if e["ev"] == "control" and e["id"] == 3]
-    assert not [t for t in t3 if 3.0 < t < 6.0] and min(t for t in t3 if t > 6.0) <= 6.0 + 2 * 0.1
+    assert not [t for t in t3 if KILL_T < t < RESTART_T] and min(t for t in t3 if t > RESTART_T) <= RESTART_T + 2 * 0.1
     # without its controller the vehicle has no thrust: its speed decays by drag, v e^(-mu1 t / m)
     states = {round(e["t"], 2): e["x"] for e in events if e["ev"] == "state"}
-    v = {t: float(np.hypot(*states[t]["3"][3:5])) for t in (3.0, 6.0)}
-    assert v[6.0] == pytest.approx(v[3.0] * np.exp(-0.15 / 0.75 * 3.0), rel=0.02)
+    v = {t: float(np.hypot(*states[t]["3"][3:5])) for t in (KILL_T, RESTART_T)}
+    assert v[RESTART_T] == pytest.approx(v[KILL_T] * np.exp(-0.15 / 0.75 * (RESTART_T - KILL_T)), rel=0.02)
     assert s["collisions"] == 0 and s["min_separation"] >= s["r_min"]
     assert s["packets"]["lost_down"] > 0  # deliveries due to agent 3 while it was down
     stall = next(f for f in s["faults"] if f["action"] == "stall_supervisor")
-    assert stall["t"] == pytest.approx(8.0) and stall["seconds"] == 3.0
+    assert stall["t"] == pytest.approx(STALL_T) and stall["seconds"] == STALL_S
     said = {f["id"] for f in s["faults"] if f["action"] == "agent_safe_stop"}
     assert said == {1, 2, 3}  # every agent fell back and said so, and came back: all exit 0 at the end
     assert all(p["exit_code"] == 0 for p in s["processes"] if p["pid"] != kill["pid"]) and s["complete"] is True
-    assert s["sim_time_s"] == pytest.approx(10.0) and s["solver_failures"] <= 0.01 * s["solves"]
+    assert s["sim_time_s"] == pytest.approx(RUN_S) and s["solver_failures"] <= 0.01 * s["solves"]
 
 
 def test_killed_supervisor_leaves_an_incomplete_summary_and_agents_fall_back(tmp_path):

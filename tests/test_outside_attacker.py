@@ -14,14 +14,15 @@ import threading
 from pathlib import Path
 
 from supervisor.runtime.recorder import read_events
+from tests.helpers import lean
 
 ATTACKER = Path(__file__).parent / "attacker.py"
 RUN_TIMEOUT_S = 300
-ARGS = ["scenarios/triangle.toml", "--duration", "3", "--seed", "1"]
+ARGS = ["--duration", "3", "--seed", "1"]
 
 
-def up(out: Path) -> list[str]:
-    return [sys.executable, "-m", "supervisor.cli", "up", *ARGS, "--out", str(out)]
+def up(scenario: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "supervisor.cli", "up", str(scenario), *ARGS, "--out", str(out)]
 
 
 def test_the_attacker_imports_only_zenoh_and_msgpack():
@@ -32,10 +33,12 @@ def test_the_attacker_imports_only_zenoh_and_msgpack():
 
 
 def test_outside_attacker_is_refused_and_changes_nothing(tmp_path):
-    clean = subprocess.run(up(tmp_path / "clean"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    triangle = lean(tmp_path, "scenarios/triangle.toml")  # nnlm:8: what is under test is the envelope
+    clean = subprocess.run(up(triangle, tmp_path / "clean"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     assert clean.returncode == 0, clean.stderr[-3000:]
 
-    run = subprocess.Popen(up(tmp_path / "attacked"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen(up(triangle, tmp_path / "attacked"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
     lines: list[str] = []
     endpoint = None
     for line in run.stderr:  # the launcher names its endpoint first

@@ -39,9 +39,10 @@ def box_vertices(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
 
 
 def _size(a: np.ndarray, measure: Measure) -> float:
+    """The largest size of a stack of square matrices (points, n, n)."""
     if measure is Measure.norm:
-        return float(np.linalg.norm(a, 2))
-    return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.shape[0] == a.shape[1] else float(np.linalg.norm(a, 2))
+        return float(np.linalg.norm(a, 2, axis=(1, 2)).max())
+    return float(np.abs(np.linalg.eigvals(a)).max())
 
 
 def lipschitz_constants(model: VehicleModel, x_lower, x_upper, u_lower, u_upper,
@@ -50,10 +51,9 @@ def lipschitz_constants(model: VehicleModel, x_lower, x_upper, u_lower, u_upper,
     lo = np.concatenate([x_lower, u_lower])
     hi = np.concatenate([x_upper, u_upper])
     pts = np.vstack([box_vertices(lo, hi), np.random.default_rng(seed).uniform(lo, hi, (samples, lo.size))])
-    jac = model.jacobians()
-    L_fx = L_fu = 0.0
-    for p in pts:
-        A, B = (np.asarray(v) for v in jac(p[: model.n], p[model.n :]))
-        L_fx = max(L_fx, _size(A, Measure(measure)))
-        L_fu = max(L_fu, float(np.linalg.norm(B, 2)))
-    return Lipschitz(L_fx=L_fx, L_fu=L_fu, points=len(pts), measure=Measure(measure))
+    # Every point in one call of the mapped Jacobian: (n, N n) and (n, N m), a block per point.
+    A, B = (np.asarray(v) for v in model.jacobians().map(len(pts))(pts[:, : model.n].T, pts[:, model.n :].T))
+    A = A.reshape(model.n, len(pts), model.n).transpose(1, 0, 2)
+    B = B.reshape(model.n, len(pts), model.m).transpose(1, 0, 2)
+    return Lipschitz(L_fx=_size(A, Measure(measure)), L_fu=float(np.linalg.norm(B, 2, axis=(1, 2)).max()),
+                     points=len(pts), measure=Measure(measure))

@@ -15,6 +15,7 @@ from agents.design.pipeline import design
 from agents.design.small_gain import GainConstants, gain, has_spanning_tree, margins, strongly_connected
 from agents.design.terminal_lmi import LMI_TOL, accepted, terminal_lmi
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
+from supervisor import cli
 from supervisor.scenario.files import load_any, load_scenario
 from supervisor.scenario.resolve import design_inputs
 from supervisor.scenario.schema import ScenarioError
@@ -152,7 +153,17 @@ def test_graph_checks_on_the_thesis_graphs():
     assert not has_spanning_tree(v5, 3)  # 3 reaches only 4
 
 
+def design_json(capsys, *args: str) -> dict:
+    """`dnmpc design ... --json` in this process (the CLI's own entry point): its one JSON object
+    (a fleet design solves no QP: nothing but the JSON reaches stdout)."""
+    code = cli.main(["design", *args, "--json"])
+    r = capsys.readouterr()
+    assert code == 0, r.err
+    return json.loads(r.out)  # the whole stdout is one JSON document
+
+
 def test_design_cli_json(tmp_path):
+    # its own process: what C++ code (qpOASES) writes to file descriptor 1 must not reach stdout either
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", SCENARIO, "--json", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -170,23 +181,20 @@ def test_design_cli_json(tmp_path):
                for name in ("tightening.png", "terminal_set.png", "x_mpc.png", "online.png"))
 
 
-def test_bad_scenario_field_is_one_line(tmp_path):
+def test_bad_scenario_field_is_one_line(tmp_path, capsys):
     bad = scenario_variant(tmp_path, SCENARIO, "Nc = 5", "Nc = 50", "bad.toml")
     with pytest.raises(ScenarioError, match=r"agent\.Nc: Value error, must not exceed Np = 12"):
         load_scenario(bad)
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", str(bad), "--json"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 1 and r.stdout == ""
-    assert [ln for ln in r.stderr.splitlines() if ln.startswith("dnmpc:")] == [
+    code = cli.main(["design", str(bad), "--json"])
+    r = capsys.readouterr()
+    assert code == 1 and r.out == ""
+    assert [ln for ln in r.err.splitlines() if ln.startswith("dnmpc:")] == [
         f"dnmpc: error: {bad}: agent.Nc: Value error, must not exceed Np = 12 (got 50)"]
 
 
 @pytest.mark.parametrize("scenario,strong", [("scenarios/triangle.toml", True), ("scenarios/v5.toml", False)])
-def test_fleet_design_carries_compression_and_delay(scenario, strong, tmp_path):
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", scenario, "--json", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    out = json.loads(r.stdout)
+def test_fleet_design_carries_compression_and_delay(scenario, strong, tmp_path, capsys):
+    out = design_json(capsys, scenario, "--out", str(tmp_path))
     sc = load_any(scenario)
     assert out["graph"]["spanning_tree_from_leader"] is True
     assert out["graph"]["strongly_connected"] is strong

@@ -19,7 +19,9 @@ import pytest
 from bus.messages import FaultRequest, MessageError, decode_fault_request, encode_fault_request
 from bus.session import free_endpoint
 from supervisor.view.fleet_state import FleetState, ViewConfig
-from tests.helpers import open_page
+from tests.helpers import lean, open_page
+
+TRIANGLE = "scenarios/triangle.toml"  # on nnlm:8 (lean): the codec is not what the view shows
 
 RUN_TIMEOUT_S = 300
 START_TIMEOUT_MS = 120_000  # agents' start-up (CasADi, torch) on a loaded machine
@@ -49,8 +51,9 @@ def positions(page) -> dict[str, tuple[float, float]]:
 
 def test_view_shows_the_fleet_moving_and_its_kill_button_kills(browser, tmp_path):
     port, out = free_port(), tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--clock", "wall",
-                             "--duration", "8", "--seed", "1", "--view", str(port), "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", str(lean(tmp_path, TRIANGLE)),
+                             "--clock", "wall", "--duration", "8", "--seed", "1", "--view", str(port),
+                             "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         wait_http(f"http://127.0.0.1:{port}/", 60)
