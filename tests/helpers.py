@@ -6,6 +6,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
+
+# Tests of the session's triangle run and sweep (tests/conftest.py): under `--dist loadgroup` one worker
+# runs them all, so each fleet runs once, not once per worker.
+TRIANGLE_RUNS = pytest.mark.xdist_group("triangle")
+
 
 def scenario_variant(tmp_path: Path, source: str, old: str, new: str, name: str = "variant.toml") -> Path:
     """A copy of a shipped scenario with one passage replaced. Fails when the passage is not

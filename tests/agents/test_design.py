@@ -21,6 +21,8 @@ from supervisor.scenario.resolve import design_inputs
 from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
+OSCILLATOR = pytest.mark.xdist_group("oscillator")  # one worker computes oscillator_design once
+
 SCENARIO = "scenarios/oscillator.toml"
 # IPOPT (Algorithm 5's inner solver) relaxes every bound by bound_relax_factor = 1e-8, relative.
 IPOPT_BOUND_TOL = 1e-7
@@ -82,6 +84,7 @@ def oscillator_design():
     return inp, design(inp)
 
 
+@OSCILLATOR
 def test_terminal_lmis_rechecked_and_k_stabilises_every_vertex(oscillator_design):
     inp, d = oscillator_design
     t = d.terminal
@@ -103,6 +106,7 @@ def test_terminal_lmis_rechecked_and_k_stabilises_every_vertex(oscillator_design
         assert np.sqrt(g @ W @ g) <= 1 + 1e-6
 
 
+@OSCILLATOR
 def test_dare_residuals_vanish(oscillator_design):
     inp, d = oscillator_design
     Qt = inp.Q - inp.S_tilde_factor * inp.S
@@ -111,6 +115,7 @@ def test_dare_residuals_vanish(oscillator_design):
         assert np.max(np.abs(res)) <= 1e-9 * np.max(np.abs(P))
 
 
+@OSCILLATOR
 def test_controllable_points_map_onto_terminal_boundary(oscillator_design):
     inp, d = oscillator_design
     c1 = d.c1
