@@ -1,5 +1,5 @@
 # Written by `dnmpc compose scenarios/triangle.toml`: regenerate it rather than editing it.
-# Through a zenohd router with mutual TLS and access control (certificates: deploy/make-certs.sh deploy/certs router supervisor agent-1 agent-2 agent-3):
+# Through a zenohd router with mutual TLS and access control (certificates: deploy/make-certs.sh deploy/certs router supervisor agent-1 agent-2 agent-3 view):
 # docker compose -f deploy/docker-compose.yml -f deploy/docker-compose.router.yml up
 services:
   zenohd:

@@ -211,6 +211,7 @@ def view_cmd(
     key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP + " The fault buttons' requests are "
                                  "sealed with it; without it the page only watches."),
     insecure: bool = typer.Option(False, "--insecure", help="The run is --insecure: fault requests unsealed."),
+    tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: view."),
 ) -> None:
     """The live page of a running fleet: vehicles, links, agents' status, fault buttons (with the run key)."""
     from supervisor.view.fleet_state import ViewConfig
@@ -221,7 +222,8 @@ def view_cmd(
         raise ExitError("--key-file and --insecure: give one of them")
     view = ViewConfig.of(run, _fleet(scenario) if scenario else None)
     key = run_key(key_file, False, "view") if key_file else None  # reading needs no key (decisions D3)
-    code = main(ServerConfig(view=view, endpoint=connect, port=port, key=key, insecure=insecure))
+    code = main(ServerConfig(view=view, endpoint=connect, port=port, key=key, insecure=insecure,
+                             tls=tls_of(tls_dir, "view")))
     if code:
         raise typer.Exit(code)
 
@@ -259,7 +261,7 @@ def sweep_cmd(
     sc = _fleet(scenario)
     folder = Path(out) if out else Path("runs") / f"sweep-{sc.name}"
     if emit:
-        from supervisor.deploy_files import write_sweep_job
+        from supervisor.deploy.k8s import write_sweep_job
 
         if emit != "k8s":
             raise ExitError(f"--emit {emit}: only k8s is supported")
@@ -283,7 +285,7 @@ def compose_cmd(
     """Deploy files of a scenario: docker compose (plain, router, netem) and Kubernetes manifests."""
     from pathlib import Path
 
-    from supervisor.deploy_files import compose_files, write_deploy
+    from supervisor.deploy.compose import compose_files, write_deploy
 
     if not out:
         sys.stdout.write(compose_files(scenario, str(clock))["docker-compose.yml"])

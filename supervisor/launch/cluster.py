@@ -19,7 +19,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from supervisor.deploy_files import router_config
+from supervisor.deploy.router import router_config
 from supervisor.launch.commands import ExitError
 from supervisor.launch.launcher import Placement, up
 from supervisor.launch.netns import Cluster
@@ -70,7 +70,7 @@ def cluster_up(scenario_path: str, sc, seed: int, duration: float | None, out: P
 
 
 def _tls(sc, certs: Path, address: str, endpoint: str) -> dict:
-    """The router's mutual TLS and access control as deployed (deploy_files.router_config, on this
+    """The router's mutual TLS and access control as deployed (deploy.router.router_config, on this
     endpoint, with certificates of a CA made for this run in the private ``certs``): Placement's fields."""
     names = ["router", "supervisor", *(f"agent-{a.id}" for a in sc.agents)]
     made = subprocess.run([str(MAKE_CERTS), str(certs), *names], env={**os.environ, "HOSTS": f"IP:{address}"},

@@ -2,7 +2,7 @@
 
 The supervisor and the agents connect to it as clients, as they do to zenohd in the
 router deploy (deploy/docker-compose.router.yml); with a configuration file it is
-zenohd's of that deploy (mutual TLS and access control, deploy_files.router_config).
+zenohd's of that deploy (mutual TLS and access control, deploy.router.router_config).
 It runs until SIGINT or SIGTERM.
 """
 

@@ -31,7 +31,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from bus.envelope import EnvelopeError, Opener, Sealer
 from bus.keys import RunKeys
 from bus.messages import REQUEST_ACTIONS, FaultRequest, MessageError, decode_fault_request, encode_fault_request
-from bus.session import connector, open_session
+from bus.session import Tls, connector, open_session
 from bus.transport import Inbox, ZenohTransport
 from supervisor.view.fleet_state import FleetState, ViewConfig
 from supervisor.view.page import PAGE
@@ -51,6 +51,7 @@ class ServerConfig:
     host: str = "127.0.0.1"
     key: bytes | None = None  # the run's: fault requests are sealed under it
     insecure: bool = False  # the run is --insecure: fault requests go unsealed
+    tls: Tls | None = None  # through a router: the certificate named "view" (its ACL rules, deploy/router.py)
 
     @property
     def faults(self) -> bool:
@@ -119,7 +120,7 @@ def main(cfg: ServerConfig) -> int:
     keys = RunKeys(cfg.view.run)
     state = FleetState(cfg.view)
     stop = threading.Event()
-    with open_session(connector(cfg.endpoint)) as session:
+    with open_session(connector(cfg.endpoint, cfg.tls)) as session:
         transport = ZenohTransport(session)
         inbox = Inbox(transport, keys.measures(), keys.controls(), keys.plans(), keys.deliveries())
         requests, sealer, where = transport.publisher(keys.fault_requests()), Sealer(cfg.key), keys.fault_requests()

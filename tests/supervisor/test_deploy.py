@@ -16,16 +16,9 @@ import yaml
 import zenoh
 
 from supervisor.cli import app
-from supervisor.deploy_files import (
-    COMPOSE_KEY,
-    K8S_KEY_DIR,
-    PORT,
-    SCENARIO_PATH,
-    TLS_DIR,
-    compose_files,
-    k8s_files,
-    write_sweep_job,
-)
+from supervisor.deploy.commands import COMPOSE_KEY, K8S_KEY_DIR, PORT, SCENARIO_PATH, TLS_DIR
+from supervisor.deploy.compose import compose_files
+from supervisor.deploy.k8s import k8s_files, write_sweep_job
 from supervisor.experiments.sweep import cells, parse_param
 from supervisor.scenario.files import load_any
 
@@ -160,7 +153,7 @@ def test_k8s_manifests_agree_with_the_scenario_and_the_cli(monkeypatch):
     assert seen == set(ids)
 
 
-def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_reads_raw_plans():
+def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_and_the_view_read_raw_plans():
     """Parsed here; tests/supervisor/test_router_acl.py runs the router config."""
     configs = {f.stem: zenoh.Config.from_file(str(f)) for f in (DEPLOY / "zenoh").glob("*.json5")}
     assert set(configs) == {"client", "router-tls-acl"}  # no router without TLS is shipped
@@ -174,7 +167,7 @@ def test_zenoh_configs_load_in_zenoh_and_only_the_supervisor_reads_raw_plans():
         # subscribing is an ingress declaration (egress: a publisher told of the supervisor's subscription)
         subscribes_plans = any("declare_subscriber" in rules[r]["messages"] and rules[r]["flows"] == ["ingress"] and
                                any("/plan/" in k for k in rules[r]["key_exprs"]) for r in policy["rules"])
-        assert subscribes_plans == (policy["subjects"] == ["supervisor"]), policy["id"]
+        assert subscribes_plans == (policy["subjects"] in (["supervisor"], ["view"])), policy["id"]
     endpoints = json.loads(configs["router-tls-acl"].get_json("listen/endpoints"))
     assert json.loads(configs["router-tls-acl"].get_json("transport/link/tls/enable_mtls")) is True
     assert all(e.startswith("tls/") for e in endpoints)
