@@ -241,6 +241,8 @@ def sweep_cmd(
     cell: int = typer.Option(None, "--cell", min=0, help="Run only this grid cell (a Kubernetes Job's index)."),
     emit: str = typer.Option("", "--emit", help="k8s: write a Kubernetes Indexed Job for the grid, run nothing."),
     collect: str = typer.Option("", "--collect", help="A sweep directory: merge its cells into the table."),
+    scheduler: str = typer.Option("", "--scheduler", help="A Dask scheduler's address (tcp://HOST:PORT): each "
+                                  "cell a task on whichever worker takes it, results gathered here."),
 ) -> None:
     """Network-failure experiments: a grid of lockstep `dnmpc up` runs, a table and figures."""
     import os
@@ -267,7 +269,8 @@ def sweep_cmd(
             raise ExitError(f"--emit {emit}: only k8s is supported")
         print(write_sweep_job(scenario, param, seeds, duration, folder), file=sys.stderr)
         return
-    rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell)
+    rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell,
+                    scheduler or None)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/index.html",
           file=sys.stderr)

@@ -216,8 +216,9 @@ class _Progress:
 
 
 def sweep(source: str, params: list[Param], seeds: list[int], out: Path, jobs: int,
-          duration: float | None = None, only: int | None = None) -> list[dict]:
-    """Run (or resume) the grid, or only cell ``only``; then the table and figures of what is there."""
+          duration: float | None = None, only: int | None = None, scheduler: str | None = None) -> list[dict]:
+    """Run (or resume) the grid, or only cell ``only``, here (``jobs`` at once) or as tasks of the Dask
+    scheduler at ``scheduler`` (dask_cells.py); then the table and figures of what is there."""
     doc = scenario_document(source)
     grid = cells(params, seeds)
     for c in grid:  # every cell validated before any runs
@@ -228,9 +229,15 @@ def sweep(source: str, params: list[Param], seeds: list[int], out: Path, jobs: i
         raise SweepError(f"--cell {only}: the grid has cells 0..{len(grid) - 1}")
     progress = _Progress(len(todo), [p.key for p in params])
     try:
-        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-            for r in pool.map(lambda c: run_cell(doc, c, out, duration, source), todo):
+        if scheduler:
+            from supervisor.experiments.dask_cells import run_on_cluster
+
+            for r in run_on_cluster(scheduler, doc, todo, out, duration, source):
                 progress.advance(r)
+        else:
+            with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+                for r in pool.map(lambda c: run_cell(doc, c, out, duration, source), todo):
+                    progress.advance(r)
     finally:
         progress.stop()
     return collect(out) if only is None else [row(out / todo[0].name)]

@@ -1,0 +1,93 @@
+"""`dnmpc sweep --scheduler`: the cells as tasks of a real Dask cluster, a `dask scheduler` and two
+`dask worker` processes started here and stopped by their pids; the same table as the local sweep."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from supervisor.experiments.dask_cells import WORKER_FILE
+from supervisor.experiments.sweep import parse_param, sweep
+from tests.helpers import lean
+
+ROOT = Path(__file__).resolve().parents[2]
+DASK = Path(sys.executable).with_name("dask")
+READY_S = 60.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A scheduler and two one-thread workers (no nanny: one OS process each); their address set."""
+    from distributed import Client
+
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    logs = tmp_path / "dask-logs"
+    logs.mkdir()
+    commands = [[str(DASK), "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                 "--no-dashboard", "--no-show"]]
+    commands += [[str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}",
+                  "--local-directory", str(tmp_path / f"w{k}")] for k in range(2)]
+    procs = []
+    try:
+        for k, cmd in enumerate(commands):
+            with open(logs / f"{k}.log", "w") as log:
+                procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path))
+        with Client(address, timeout=READY_S) as client:
+            client.wait_for_workers(2, timeout=READY_S)
+            workers = set(client.scheduler_info()["workers"])
+        yield address, workers
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.mark.integration
+def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster):
+    monkeypatch.chdir(ROOT)
+    address, workers = dask_cluster
+    triangle = str(lean(tmp_path, "scenarios/triangle.toml"))
+    params = [parse_param("network.delay.high=0.3,4.0")]
+    here = sweep(triangle, params, [1], tmp_path / "here", jobs=2, duration=2.0)
+    there = sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=2.0, scheduler=address)
+    assert [r["status"] for r in there] == ["ok", "ok"]
+    wall = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+    assert wall(there) == wall(here)  # lockstep: the same seed gives the same run wherever it runs
+    assert here[0]["packets.sent"] > 0 and here[0] != here[1]
+    cells = [tmp_path / "there" / f"cell-{r['cell']:04d}" for r in there]
+    ran_on = {(c / WORKER_FILE).read_text().strip() for c in cells}
+    assert ran_on and ran_on <= workers, (ran_on, workers)  # each cell ran in a worker process
+    for c in cells:  # a cell's directory lands as the local sweep writes it
+        summary = json.loads((c / "run" / "summary.json").read_text())
+        assert summary["complete"] is True and (c / "log.txt").stat().st_size > 0
+        assert (c / "exit_code").read_text().strip() == "0"
+    assert (tmp_path / "there" / "table.csv").read_text().count("\n") == 3
+    # resumed, nothing runs again: no task reaches the cluster
+    stamps = {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
+    assert sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=2.0, scheduler=address) == there
+    assert stamps == {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
+
+
+def test_agents_and_the_cli_do_not_load_dask():
+    """An agent's start stays fast: dask is imported by a sweep on a scheduler only."""
+    code = ("import sys, agents.process, supervisor.cli, supervisor.experiments.sweep; "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'dask', 'distributed', 'tornado'}))")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
