@@ -10,7 +10,8 @@ decoding the echo. Both processes hold a fresh run key (a 0600 key file).
 The authentication overhead is measured in this one process as a ratio:
 encode + decode of the same packet with and without the envelope (tag and
 replay checks), in alternating blocks, so that a shared machine's load
-affects both alike.
+affects both alike; the ratios of neighbouring blocks (p10-p90) show how far
+the load moved them.
 """
 
 from __future__ import annotations
@@ -97,7 +98,11 @@ def auth_overhead(plan: Plan, key: bytes) -> dict:
                 f(k)
             times[name].append((time.perf_counter() - t0) / AUTH_BLOCK * 1e6)
     plain_us, sealed_us = float(np.median(times["plain"])), float(np.median(times["sealed"]))
+    # each block against its neighbour of the other variant: the spread says how much the load moved
+    pairs = np.array(times["sealed"]) / np.array(times["plain"])
     return {"plain_us": plain_us, "authenticated_us": sealed_us, "ratio": sealed_us / plain_us,
+            "pair_ratio": {"p10": float(np.percentile(pairs, 10)), "p50": float(np.median(pairs)),
+                           "p90": float(np.percentile(pairs, 90))},
             "envelope_bytes": len(sealer.seal(key_expr, b"")), "blocks": AUTH_BLOCKS, "per_block": AUTH_BLOCK}
 
 
@@ -168,7 +173,7 @@ def table(result: dict) -> str:
     return (f"rtt p50 {rtt['p50']:.0f} us, p99 {rtt['p99']:.0f} us, "
             f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet; "
             f"encode + decode {auth['plain_us']:.1f} us, authenticated {auth['authenticated_us']:.1f} us "
-            f"(x{auth['ratio']:.3f})")
+            f"(x{auth['ratio']:.3f}; block pairs x{auth['pair_ratio']['p10']:.3f}-x{auth['pair_ratio']['p90']:.3f})")
 
 
 if __name__ == "__main__":

@@ -70,13 +70,6 @@ def _keyed(key: bytes, key_expr: str):
     return _blake2b(key_expr.encode() + b"\0", key=key, digest_size=TAG_BYTES)
 
 
-def _tag(keyed, frame: bytes) -> bytes:
-    """The tag of ``frame`` under ``keyed`` (_keyed of its key expression)."""
-    h = keyed.copy()
-    h.update(frame)
-    return h.digest()
-
-
 def check_key(key: bytes) -> bytes:
     """A run key as read from a key file or the environment: at least 16 bytes."""
     if len(key) < 16:
@@ -98,13 +91,15 @@ class Sealer:
         if seq <= self._seq:
             seq = self._seq + 1
         self._seq = seq
-        if self.key is None:
-            return _pack(MAGIC, VERSION, 0, seq) + message
         keyed = self._keyed.get(key_expr)
         if keyed is None:
+            if self.key is None:
+                return _pack(MAGIC, VERSION, 0, seq) + message
             keyed = self._keyed[key_expr] = _keyed(self.key, key_expr)
-        frame = _pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message
-        return frame + _tag(keyed, frame)
+        frame = _pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message  # one update of it: fewer calls than a join
+        h = keyed.copy()
+        h.update(frame)
+        return frame + h.digest()
 
 
 class Opener:
@@ -120,19 +115,22 @@ class Opener:
 
     def open(self, key_expr: str, data: bytes) -> bytes:
         """The message inside ``data`` received on ``key_expr``; EnvelopeError if refused."""
-        if len(data) < _HEADER.size:
-            raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)")
-        magic, version, flags, seq = _unpack(data)
+        try:
+            magic, version, flags, seq = _unpack(data)
+        except struct.error:
+            raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)") from None
         if magic != MAGIC or version != VERSION or flags & ~FLAG_TAGGED:
             raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
         end = len(data)
-        if flags & FLAG_TAGGED:
+        if flags:
             end -= TAG_BYTES
             if end < _HEADER.size:
                 raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
             if self.key:
                 keyed = self._keyed.get(key_expr) or _keyed(self.key, key_expr)
-                if not _same(data[end:], _tag(keyed, data[:end])):
+                h = keyed.copy()
+                h.update(data[:end])
+                if not _same(data[end:], h.digest()):
                     raise EnvelopeError(Refusal.forged, "envelope: tag does not verify under the run key")
                 self._keyed[key_expr] = keyed  # authentic: a key expression of the run
         elif self.key:
