@@ -156,6 +156,7 @@ def view_cmd(
     key_file: str = typer.Option("", "--key-file", help=KEY_FILE_HELP + " The fault buttons' requests are "
                                  "sealed with it; without it the page only watches."),
     insecure: bool = typer.Option(False, "--insecure", help="The run is --insecure: fault requests unsealed."),
+    tls_dir: str = typer.Option("", "--tls-dir", help=TLS_HELP + " name: view."),
 ) -> None:
     """The live page of a running fleet: vehicles, links, agents' status, fault buttons (with the run key)."""
     from supervisor.view.fleet_state import ViewConfig
@@ -166,7 +167,8 @@ def view_cmd(
         raise ExitError("--key-file and --insecure: give one of them")
     view = ViewConfig.of(run, _fleet(scenario) if scenario else None)
     key = run_key(key_file, False, "view") if key_file else None  # reading needs no key (decisions D3)
-    code = main(ServerConfig(view=view, endpoint=connect, port=port, key=key, insecure=insecure))
+    code = main(ServerConfig(view=view, endpoint=connect, port=port, key=key, insecure=insecure,
+                             tls=tls_of(tls_dir, "view")))
     if code:
         raise typer.Exit(code)
 
@@ -184,6 +186,8 @@ def sweep_cmd(
     cell: int = typer.Option(None, "--cell", min=0, help="Run only this grid cell (a Kubernetes Job's index)."),
     emit: str = typer.Option("", "--emit", help="k8s: write a Kubernetes Indexed Job for the grid, run nothing."),
     collect: str = typer.Option("", "--collect", help="A sweep directory: merge its cells into the table."),
+    scheduler: str = typer.Option("", "--scheduler", help="A Dask scheduler's address (tcp://HOST:PORT): each "
+                                  "cell a task on whichever worker takes it, results gathered here."),
 ) -> None:
     """Network-failure experiments: a grid of lockstep `dnmpc up` runs, a table and figures."""
     import os
@@ -204,13 +208,14 @@ def sweep_cmd(
     sc = _fleet(scenario)
     folder = Path(out) if out else Path("runs") / f"sweep-{sc.name}"
     if emit:
-        from supervisor.deploy_files import write_sweep_job
+        from supervisor.deploy.k8s import write_sweep_job
 
         if emit != "k8s":
             raise ExitError(f"--emit {emit}: only k8s is supported")
         print(write_sweep_job(scenario, param, seeds, duration, folder), file=sys.stderr)
         return
-    rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell)
+    rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell,
+                    scheduler or None)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/index.html",
           file=sys.stderr)
@@ -228,7 +233,7 @@ def compose_cmd(
     """Deploy files of a scenario: docker compose (plain, router, netem) and Kubernetes manifests."""
     from pathlib import Path
 
-    from supervisor.deploy_files import compose_files, write_deploy
+    from supervisor.deploy.compose import compose_files, write_deploy
 
     if not out:
         sys.stdout.write(compose_files(scenario, str(clock))["docker-compose.yml"])

@@ -7,7 +7,7 @@ from pathlib import Path
 from tests import sizes
 
 # Being split on other branches this session (issue 14); the merge that lands each one drops it here.
-IN_FLIGHT = {"agents/ocp/solver.py", "supervisor/deploy_files.py"}
+IN_FLIGHT = {"agents/ocp/solver.py"}
 
 
 def test_the_checker_counts_each_part_from_its_first_to_its_last_line(tmp_path):
