@@ -8,18 +8,18 @@ services:
     user: root
     entrypoint: [/dnmpc/deploy/netem-entrypoint.sh]
     environment:
-      NETEM: "delay 100ms 50ms distribution normal loss 1%"
+      NETEM: delay 100ms 50ms distribution normal loss 1%
   agent-2:
     cap_add:
       - NET_ADMIN
     user: root
     entrypoint: [/dnmpc/deploy/netem-entrypoint.sh]
     environment:
-      NETEM: "delay 100ms 50ms distribution normal loss 1%"
+      NETEM: delay 100ms 50ms distribution normal loss 1%
   agent-3:
     cap_add:
       - NET_ADMIN
     user: root
     entrypoint: [/dnmpc/deploy/netem-entrypoint.sh]
     environment:
-      NETEM: "delay 100ms 50ms distribution normal loss 1%"
+      NETEM: delay 100ms 50ms distribution normal loss 1%

@@ -6,42 +6,42 @@
 name: dnmpc-triangle
 services:
   supervisor:
-    image: "dnmpc:0.1.0"
+    image: dnmpc:0.1.0
     build:
-      context: ".."
+      context: ..
       dockerfile: deploy/Dockerfile
-    command: [dnmpc, supervisor, /etc/dnmpc/scenario.toml, "--listen", "tcp/0.0.0.0:7447", "--run", triangle, "--out", /runs/triangle, "--clock", lockstep, "--key-file", /run/secrets/run_key]
+    command: [dnmpc, supervisor, /etc/dnmpc/scenario.toml, --listen, 'tcp/0.0.0.0:7447', --run, triangle, --out, /runs/triangle, --clock, lockstep, --key-file, /run/secrets/run_key]
     volumes:
-      - "../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro"
-      - "../runs:/runs"
+      - ../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro
+      - ../runs:/runs
     secrets:
       - run_key
-    restart: "no"
+    restart: 'no'
   agent-1:
-    image: "dnmpc:0.1.0"
-    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, "--id", "1", "--connect", "tcp/supervisor:7447", "--run", triangle, "--key-file", /run/secrets/run_key]
+    image: dnmpc:0.1.0
+    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, --id, '1', --connect, 'tcp/supervisor:7447', --run, triangle, --key-file, /run/secrets/run_key]
     volumes:
-      - "../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro"
+      - ../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro
     secrets:
       - run_key
     depends_on:
       - supervisor
     restart: on-failure
   agent-2:
-    image: "dnmpc:0.1.0"
-    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, "--id", "2", "--connect", "tcp/supervisor:7447", "--run", triangle, "--key-file", /run/secrets/run_key]
+    image: dnmpc:0.1.0
+    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, --id, '2', --connect, 'tcp/supervisor:7447', --run, triangle, --key-file, /run/secrets/run_key]
     volumes:
-      - "../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro"
+      - ../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro
     secrets:
       - run_key
     depends_on:
       - supervisor
     restart: on-failure
   agent-3:
-    image: "dnmpc:0.1.0"
-    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, "--id", "3", "--connect", "tcp/supervisor:7447", "--run", triangle, "--key-file", /run/secrets/run_key]
+    image: dnmpc:0.1.0
+    command: [dnmpc, agent, /etc/dnmpc/scenario.toml, --id, '3', --connect, 'tcp/supervisor:7447', --run, triangle, --key-file, /run/secrets/run_key]
     volumes:
-      - "../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro"
+      - ../scenarios/triangle.toml:/etc/dnmpc/scenario.toml:ro
     secrets:
       - run_key
     depends_on:
@@ -49,4 +49,4 @@ services:
     restart: on-failure
 secrets:
   run_key:
-    file: "./secrets/run.key"
+    file: ./secrets/run.key

@@ -35,19 +35,19 @@ spec:
         fsGroup: 10001
       containers:
         - name: agent
-          image: "dnmpc:0.1.0"
+          image: dnmpc:0.1.0
           command:
             - dnmpc
           args:
             - agent
             - /etc/dnmpc/scenario.toml
-            - "--id"
+            - --id
             - $(AGENT_ID)
-            - "--connect"
-            - "tcp/dnmpc-triangle-supervisor:7447"
-            - "--run"
+            - --connect
+            - tcp/dnmpc-triangle-supervisor:7447
+            - --run
             - triangle
-            - "--key-file"
+            - --key-file
             - /etc/dnmpc-key/run.key
           volumeMounts:
             - name: scenario
@@ -63,7 +63,7 @@ spec:
             - name: AGENT_ID
               valueFrom:
                 fieldRef:
-                  fieldPath: "metadata.labels['apps.kubernetes.io/pod-index']"
+                  fieldPath: metadata.labels['apps.kubernetes.io/pod-index']
       volumes:
         - name: scenario
           configMap:

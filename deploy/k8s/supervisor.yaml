@@ -21,21 +21,21 @@ spec:
         fsGroup: 10001
       containers:
         - name: supervisor
-          image: "dnmpc:0.1.0"
+          image: dnmpc:0.1.0
           command:
             - dnmpc
           args:
             - supervisor
             - /etc/dnmpc/scenario.toml
-            - "--listen"
-            - "tcp/0.0.0.0:7447"
-            - "--run"
+            - --listen
+            - tcp/0.0.0.0:7447
+            - --run
             - triangle
-            - "--out"
+            - --out
             - /runs/triangle
-            - "--clock"
+            - --clock
             - lockstep
-            - "--key-file"
+            - --key-file
             - /etc/dnmpc-key/run.key
           volumeMounts:
             - name: scenario

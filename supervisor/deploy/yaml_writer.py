@@ -1,53 +1,46 @@
-"""A small YAML writer for the deploy files (block style; strings quoted unless plainly safe): the
-files are simple, and a writer of our own keeps their layout stable for the diff in the tests."""
+"""The deploy files' YAML, written by pyyaml: block style in the order the documents are built, a
+file's text (the scenario in a ConfigMap) as a literal block, and the compose command lines on one
+line, where they read best."""
 
 from __future__ import annotations
 
-import json
-import re
+import yaml
 
-_PLAIN = re.compile(r"^[A-Za-z_/$][\w./${}()-]*$")
-_KEYWORDS = {"true", "false", "yes", "no", "on", "off", "null", "y", "n", "~"}
+FLOW_KEYS = ("command", "entrypoint")
 
 
-def _scalar(v) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return json.dumps(v)
-    s = str(v)
-    return s if _PLAIN.match(s) and s.lower() not in _KEYWORDS else json.dumps(s)
+class _Flow(list):
+    """A list written on one line."""
 
 
-FLOW_KEYS = ("command", "entrypoint")  # compose command lines read best on one line
+class _Dumper(yaml.SafeDumper):
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        # sequences indented under their key, as kubectl and compose files are usually written
+        return super().increase_indent(flow, False)
 
 
-def to_yaml(node, indent: int = 0, flow: tuple[str, ...] = ()) -> str:
-    """Block-style YAML; lists of scalars under the keys in ``flow`` on one line."""
-    pad = " " * indent
+def _text(dumper: yaml.SafeDumper, s: str) -> yaml.ScalarNode:
+    return dumper.represent_scalar("tag:yaml.org,2002:str", s, style="|" if "\n" in s else None)
+
+
+def _flow(dumper: yaml.SafeDumper, v: _Flow) -> yaml.SequenceNode:
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", v, flow_style=True)
+
+
+_Dumper.add_representer(str, _text)
+_Dumper.add_representer(_Flow, _flow)
+
+
+def _mark(node, flow: tuple[str, ...]):
     if isinstance(node, dict):
-        if not node:
-            return pad + "{}\n"
-        out = []
-        for k, v in node.items():
-            if isinstance(v, str) and "\n" in v:  # a file's text (the scenario in a ConfigMap)
-                body = "".join(f"{pad}  {line}\n" if line else "\n" for line in v.rstrip("\n").split("\n"))
-                out.append(f"{pad}{_scalar(k)}: |\n{body}")
-            elif k in flow and isinstance(v, list) and all(not isinstance(c, dict | list) for c in v):
-                out.append(f"{pad}{_scalar(k)}: [{', '.join(_scalar(c) for c in v)}]\n")
-            elif isinstance(v, dict | list) and v:
-                out.append(f"{pad}{_scalar(k)}:\n{to_yaml(v, indent + 2, flow)}")
-            elif isinstance(v, list | dict):
-                out.append(f"{pad}{_scalar(k)}: {'[]' if isinstance(v, list) else '{}'}\n")
-            else:
-                out.append(f"{pad}{_scalar(k)}: {_scalar(v)}\n")
-        return "".join(out)
+        return {k: _Flow(v) if k in flow and isinstance(v, list) else _mark(v, flow)
+                for k, v in node.items()}
     if isinstance(node, list):
-        out = []
-        for v in node:
-            text = to_yaml(v, indent + 2, flow) if isinstance(v, dict | list) and v else f"{pad}  {_scalar(v)}\n"
-            out.append(f"{pad}- {text[indent + 2:]}")
-        return "".join(out)
-    return pad + _scalar(node) + "\n"
+        return [_mark(v, flow) for v in node]
+    return node
+
+
+def to_yaml(node, flow: tuple[str, ...] = ()) -> str:
+    """Block-style YAML; lists under the keys in ``flow`` on one line."""
+    return yaml.dump(_mark(node, flow), Dumper=_Dumper, sort_keys=False,
+                     default_flow_style=False, width=10_000, allow_unicode=True)
