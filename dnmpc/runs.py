@@ -93,13 +93,15 @@ def run(scenario: str | Path | Scenario, *, seed: int | None = None, duration: f
 
 
 def sweep(scenario: str | Path | Scenario, params: dict[str, Sequence], *, seeds: int | Sequence[int] = 3,
-          duration: float | None = None, out: str | Path | None = None, jobs: int | None = None) -> pd.DataFrame:
-    """`dnmpc sweep` from Python: every grid cell (params' values x seeds) a lockstep run; the table."""
+          duration: float | None = None, out: str | Path | None = None, jobs: int | None = None,
+          scheduler: str | None = None) -> pd.DataFrame:
+    """`dnmpc sweep` from Python: every grid cell (params' values x seeds) a lockstep run, here or as
+    tasks of the Dask scheduler at ``scheduler`` (like `--scheduler`); the table."""
     sc = _scenario(scenario, {})
     folder = Path(out) if out is not None else Path("runs") / f"sweep-{sc.name}"
     folder.mkdir(parents=True, exist_ok=True)
     source = sc.source if isinstance(scenario, str | Path) else str(sc.write(folder / "scenario.json"))
     grid = [sw.Param(k, tuple(v)) for k, v in params.items()]
     seed_list = list(range(1, seeds + 1)) if isinstance(seeds, int) else list(seeds)
-    rows = sw.sweep(source, grid, seed_list, folder, jobs or os.cpu_count() or 1, duration)
+    rows = sw.sweep(source, grid, seed_list, folder, jobs or os.cpu_count() or 1, duration, scheduler=scheduler)
     return pd.DataFrame(rows)
