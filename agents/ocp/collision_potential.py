@@ -60,6 +60,19 @@ def smooth_potential(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) ->
     return course * spec.r_min / (mean + MEAN_FLOOR * spec.r_min)  # [5.26]
 
 
+def separation_penalty(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) -> ca.SX:
+    """Sum over steps 1..K-1 of how far the balls [5.24] come inside r_min + separation_margin: a
+    smooth hinge (softplus of sharpness beta), the exact penalty of the separation constraint.
+
+    The potential [5.26] is R_min over a weighted mean of the horizon's distances, so a plan that
+    meets a neighbour at one step and stays far at the others costs little (Phi ~ 1 at a touch):
+    it repels, it does not forbid. Step 0 is the measured state, which no decision moves.
+    """
+    dist = ca.sqrt(ca.sum2((p_i - p_j) ** 2) + NORM_EPS**2) - rho
+    inside = _softplus(spec.r_min + spec.separation_margin - dist, spec.sharpness)
+    return ca.sum1(inside[1:, :])
+
+
 def exact_distances(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray) -> np.ndarray:
     """d_k of [5.24] with max(0, .)."""
     return np.maximum(0.0, np.linalg.norm(np.asarray(p_i) - np.asarray(p_j), axis=1) - np.asarray(rho))

@@ -24,6 +24,10 @@ class PotentialMode(StrEnum):
 # Price of one unit of slack on a state box or the terminal set. Exact when it exceeds the sum of
 # the hard problem's multipliers: IPOPT measured at most 87 on the crossing AUVs (decisions D29).
 SLACK_PENALTY = 1e4
+# The separation penalty's price (cost per metre inside the margin, per step and neighbour) and its
+# margin beyond R_min (m) for the neighbours' replanning between their plans (decisions D-T1).
+SEPARATION_WEIGHT = 1e3
+SEPARATION_MARGIN = 1.0
 
 
 def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
@@ -64,6 +68,10 @@ class CollisionSpec:
     sharpness: float = 2.0
     mode: PotentialMode = PotentialMode.multiplicative
     scale: float | None = None  # J0 of decisions D6; None: OcpProblem.potential_scale's default
+    # The separation penalty beside the potential (collision_potential.separation_penalty, decisions
+    # D-T1): price per metre and step inside r_min + separation_margin of a neighbour's plan; 0: off.
+    separation_weight: float = SEPARATION_WEIGHT
+    separation_margin: float = SEPARATION_MARGIN
 
     def __post_init__(self):
         if not self.r_min > 0:
@@ -74,6 +82,10 @@ class CollisionSpec:
             raise ValueError(f"collision.lambda_max: must be positive, got {self.lambda_max}")
         if not self.sharpness > 0:
             raise ValueError(f"collision.sharpness: must be positive, got {self.sharpness}")
+        if not self.separation_weight >= 0:
+            raise ValueError(f"collision.separation_weight: must be non-negative, got {self.separation_weight}")
+        if not self.separation_margin >= 0:
+            raise ValueError(f"collision.separation_margin: must be non-negative, got {self.separation_margin}")
         if self.scale is not None and not self.scale >= 0:
             raise ValueError(f"collision.scale: must be non-negative, got {self.scale}")
         object.__setattr__(self, "mode", PotentialMode(self.mode))

@@ -30,7 +30,7 @@ from enum import StrEnum
 import casadi as ca
 import numpy as np
 
-from agents.ocp.collision_potential import smooth_potential
+from agents.ocp.collision_potential import separation_penalty, smooth_potential
 from agents.ocp.problem import OcpProblem, PotentialMode, StepParams
 from agents.ocp.sqp import DenseSqp, SqpOptions
 
@@ -118,18 +118,21 @@ class OcpSolver:
         residuals = ca.vertcat(*res)
         J = ca.sumsqr(residuals)
 
-        phi = 0
+        phi = separation = 0
         if pb.collision is not None and M:
             pos = list(mdl.position)
             Z = ca.horzcat(*zs).T
             for j in range(M):
                 phi += active[j] * smooth_potential(Z[:, pos], plans[j].T[:, pos], rho, pb.collision)
+                separation += active[j] * separation_penalty(Z[:, pos], plans[j].T[:, pos], rho, pb.collision)
         if pb.collision is None:
             cost = J
         elif pb.collision.mode is PotentialMode.multiplicative:
             cost = J * (1 + phi) + pb.potential_scale * phi  # [5.27] with the cost floor J0 (decisions D6)
         else:
             cost = J + pb.potential_scale * phi  # [5.95]
+        if pb.collision is not None:  # the pairwise separation beside the potential (decisions D-T1)
+            cost = cost + pb.collision.separation_weight * separation
         cost = cost + pb.slack_penalty * ca.sum1(slack)  # exact L1 penalty of the soft constraints
 
         # Hard rows h(U) kept for the residual of a plan; each is softened by its slack in g:

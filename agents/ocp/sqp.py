@@ -17,7 +17,11 @@ gradient is its penalty, 1e4, whatever the point). The terminal law's
 saturation [3.14] puts kinks in the cost, where the gradient no longer
 predicts the merit and the line search fails a hair from the optimum: a
 feasible iterate whose stationarity is within tol_du_kink is then accepted,
-it improved on the start by descent (docs/decisions.md D30).
+it improved on the start by descent (docs/decisions.md D30). So is any
+feasible iterate after at least one Armijo step: its merit is below the
+start's, the shifted plan the controller would fall back to, and a feasible
+plan that improves on the shifted one is what suboptimal MPC needs
+(Scokaert, Mayne & Rawlings 1999; decisions D-T2).
 """
 
 from __future__ import annotations
@@ -121,6 +125,7 @@ class DenseSqp:
         lam_g = np.zeros(self.ng)
         lam_x = np.zeros(self.nw)
         nu = 1.0  # l1 penalty weight of the merit, raised to exceed the multipliers
+        descended = False  # an Armijo step was taken: the merit is below the start's
         for it in range(opt.max_iter + 1):
             f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
@@ -164,10 +169,12 @@ class DenseSqp:
             if not accepted:
                 if viol <= opt.tol_pr and stat <= opt.tol_du_kink:
                     return SqpResult(w, lam_g, lam_x, True, f"stalled at a kink (stationarity {stat:.1e})", it)
+                if viol <= opt.tol_pr and descended:
+                    return SqpResult(w, lam_g, lam_x, True, f"stalled after descent (stationarity {stat:.1e})", it)
                 return SqpResult(w, lam_g, lam_x, False, "line search failed", it)
-            w = trial
+            w, descended = trial, True
             lam_g = (1 - alpha) * lam_g + alpha * new_lam_g
             lam_x = (1 - alpha) * lam_x + alpha * new_lam_x
-        if viol <= opt.tol_pr and stat <= opt.tol_du_kink:
+        if viol <= opt.tol_pr and (stat <= opt.tol_du_kink or descended):
             return SqpResult(w, lam_g, lam_x, True, f"maximum iterations (stationarity {stat:.1e})", opt.max_iter)
         return SqpResult(w, lam_g, lam_x, False, "maximum iterations", opt.max_iter)

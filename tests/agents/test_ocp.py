@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 import scipy.linalg as sl
@@ -9,7 +10,7 @@ import scipy.linalg as sl
 from agents.controller import Controller, Source
 from agents.models import build_model, linear_model
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, SolverKind, StepParams
-from agents.ocp.sqp import SqpOptions
+from agents.ocp.sqp import DenseSqp, SqpOptions
 from agents.reference import WaypointPath
 from agents.simulate import SimAgent, simulate
 
@@ -168,6 +169,25 @@ def test_fallback_chain_when_the_solver_fails():
     assert ctl.counts["solver_failures"] == 4
     assert ctl.counts[Source.shifted_plan] == 2
     assert ctl.counts[Source.terminal_law] == ctl.counts[Source.safe_stop] == 1
+
+
+def test_sqp_accepts_a_feasible_descent_it_could_not_finish():
+    """Rosenbrock's valley from (-1.2, 1) with w_1 <= 0.5: two iterations do not reach the optimum.
+    After an Armijo step the iterate is feasible and below the start's cost, a plan better than the
+    shifted one a fallback would follow, so it is accepted (decisions D-T2); with no step taken
+    it is not."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    f = (1 - w[0]) ** 2 + 100 * (w[1] - w[0] ** 2) ** 2
+    w0, lbx, ubx = np.array([-1.2, 1.0]), np.full(2, -np.inf), np.array([0.5, np.inf])
+    f0 = float(ca.substitute(f, w, ca.DM(w0)))
+    args = (w0, np.zeros(0), lbx, ubx, np.zeros(0), np.zeros(0))
+    res = DenseSqp(w, p, f, ca.SX(0, 1), SqpOptions(max_iter=2, tol_du_kink=0.0)).solve(*args)
+    assert res.success and res.iterations == 2
+    assert float(ca.substitute(f, w, ca.DM(res.w))) < f0 and res.w[0] <= 0.5
+    assert not DenseSqp(w, p, f, ca.SX(0, 1), SqpOptions(max_iter=0, tol_du_kink=0.0)).solve(*args).success
+    full = DenseSqp(w, p, f, ca.SX(0, 1)).solve(*args)
+    assert full.success and full.status == "converged"
+    np.testing.assert_allclose(full.w, [0.5, 0.25], atol=1e-6)  # the bound is active at the optimum
 
 
 @pytest.mark.parametrize("field,kwargs,match", [
