@@ -21,7 +21,7 @@ from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import PathClock, WaypointPath, unwrap_heading
-from agents.right_of_way import in_conflict, keep_right
+from agents.right_of_way import RightOfWay
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id
 from bus.codecs.guard import CodecGuard
@@ -61,7 +61,7 @@ class AgentConfig:
     silence_s: float = 30.0
     clock: LocalClock = LocalClock()  # this agent's own clock (offset, drift from reference time)
     lease_ms: int | None = None  # the Zenoh lease (bus/session.py); None: Zenoh's
-    keep_right: float = 0.0  # goal offset to the right while in conflict (agents/right_of_way.py); 0: off
+    keep_right: float = 0.0  # unit of the goal's offset to the right in conflicts (agents/right_of_way.py); 0: off
     leash: float | None = None  # an own path waits while the vehicle is farther than this; None: never
 
 
@@ -71,8 +71,9 @@ class _Known:
     stamp: float  # reference time of its first sample (the origin's: two-hop delays add up)
 
 
-# A neighbour whose plan comes within this many R_min of ours is in conflict (agents/right_of_way.py).
-CONFLICT_REACH = 2.0
+# The goal keeps this many R_min from every neighbour's plan (agents/right_of_way.py): R_min, the
+# separation penalty's margin (1 m) and room for the plan to deviate from its goal.
+CLEARANCE = 1.5
 # An agent on its own path heads straight for the path's point when farther than this (m) from it
 # at the path's end; within it, the path's end holds.
 HOME_RADIUS = 0.25
@@ -99,7 +100,7 @@ class Agent:
         self.rejections = Rejections(log, f"agent {cfg.id}")  # refused messages, by kind and sender
         self.seq = 0
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
-        self.last_plan: np.ndarray | None = None  # the z-plan followed at the last step
+        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * cfg.collision.r_min, tuple(cfg.model.position))
 
     def receive(self, data: bytes, now: float) -> None:
         """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
@@ -198,16 +199,14 @@ class Agent:
                 neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
                 active[s] = 1.0
         goal = self.goal(t, z0)
-        if cfg.keep_right and in_conflict(self.last_plan, neigh, active, tuple(mdl.position),
-                                          CONFLICT_REACH * cfg.collision.r_min):
-            goal = keep_right(goal, cfg.keep_right)
-            self.counts["keep_right"] += 1
+        if cfg.keep_right:
+            goal = self.right_of_way(goal, neigh, active, mdl.T)
+            self.counts["keep_right"] += self.right_of_way.offset > 0
         sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
                         neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),
                         rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
         step = self.controller.step(sp)
         plan_z = step.solution.outputs
-        self.last_plan = plan_z
         sent = self.codec.encode(times, plan_z)  # within xi_N by construction [5.20]
         plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=sent.codec.codec_id,
                     codec_param=sent.codec.param, payload=sent.payload)  # stamped with local time

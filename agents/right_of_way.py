@@ -1,31 +1,30 @@
-"""A deterministic way out of symmetric conflicts: keep right.
+"""A deterministic way out of symmetric and crossing conflicts: keep right, as far as it takes.
 
 The potential [5.26] only repels: two vehicles head-on, or N converging on
 one point, see mirror images of one problem, and each slows down short of
-the others instead of swerving (they stop, or the goal's pull wins and they
-cross). The rule breaks the symmetry the same way for everyone, as the
-rules of the road do: while a neighbour's plan comes within ``reach`` of the
-agent's own last plan, the agent's goal trajectory moves ``offset`` to the
-right of the goal's heading. Head-on pairs then pass each other on the left;
-N-way crossings turn into a roundabout. The OCP, the potential and its
-bounds (the small-gain constants [5.93]) are untouched: only the goal the
-agent tracks moves, by at most ``offset``; decisions D31 records the
-measurement against the plain potential.
+the others instead of swerving. And no plan can swerve late: beyond the
+control horizon the terminal law [3.14] drives the plan back onto the goal,
+so where the goal trajectory runs into a neighbour's plan the OCP's only
+escapes from the conflict at the horizon's end are a violated turn-rate bound
+or a dash (decisions D-T3 measured both). The rule therefore moves the goal
+itself, the same way for everyone, as the rules of the road do: the goal
+trajectory moves to the right of its heading by the least multiple of a
+quarter ``unit`` (up to ``RANGE`` units) that keeps it ``clearance`` away
+from every active neighbour's plan at every step. Head-on pairs then pass
+left to left, a crossing vehicle passes behind one coming from its right,
+N-way crossings turn into a roundabout as wide as the crowd needs. The
+offset relaxes back at ``RELAX`` (m/s) once the way is clear, so the goal
+does not jump back and forth. The OCP, the potential and its bounds (the
+small-gain constants [5.93]) are untouched: only the goal the agent tracks
+moves, by at most RANGE units.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-
-def in_conflict(own_plan: np.ndarray | None, neighbours: np.ndarray, active: np.ndarray,
-                position: tuple[int, ...], reach: float) -> bool:
-    """Whether any active neighbour's plan comes within ``reach`` of ``own_plan`` at the same step."""
-    if own_plan is None or not len(neighbours):
-        return False
-    cols = list(position)
-    d = np.linalg.norm(neighbours[:, :, cols] - own_plan[None, :, cols], axis=2)  # (M, Np+1)
-    return bool(np.any(active > 0) and np.min(d[active > 0]) < reach)
+RANGE = 3.0  # the largest offset, in units
+RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
 
 
 def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
@@ -36,3 +35,33 @@ def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
     g[:, 0] += offset * np.sin(th)
     g[:, 1] -= offset * np.cos(th)
     return g
+
+
+def clearing_offset(goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray, position: tuple[int, ...],
+                    clearance: float, unit: float) -> float:
+    """The least offset to the right, in quarters of ``unit`` up to RANGE units, at which the goal
+    trajectory stays ``clearance`` from every active neighbour plan at the same step (RANGE units
+    when none does)."""
+    live = neighbours[active > 0][:, :, list(position)]
+    offsets = unit * np.arange(0.0, RANGE + 1e-9, 0.25)
+    if not len(live):
+        return 0.0
+    for off in offsets:
+        g = keep_right(goal, off)[:, list(position)]
+        if np.min(np.linalg.norm(live - g[None], axis=2)) >= clearance:
+            return float(off)
+    return float(offsets[-1])
+
+
+class RightOfWay:
+    """The goal offset of one agent from step to step: at once as large as the conflict needs, back
+    to a smaller one at RELAX."""
+
+    def __init__(self, unit: float, clearance: float, position: tuple[int, ...]):
+        self.unit, self.clearance, self.position = unit, clearance, position
+        self.offset = 0.0
+
+    def __call__(self, goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray, dt: float) -> np.ndarray:
+        need = clearing_offset(goal, neighbours, active, self.position, self.clearance, self.unit)
+        self.offset = max(need, self.offset - RELAX * dt)
+        return keep_right(goal, self.offset) if self.offset > 0 else goal

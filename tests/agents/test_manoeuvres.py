@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.reference import PathClock, WaypointPath
-from agents.right_of_way import in_conflict, keep_right
+from agents.right_of_way import RANGE, RightOfWay, clearing_offset, keep_right
 
 
 def test_keep_right_moves_the_goal_to_the_right_of_its_heading():
@@ -20,16 +20,35 @@ def test_keep_right_moves_the_goal_to_the_right_of_its_heading():
     assert np.allclose(np.linalg.norm(moved[:, :2] - goal[:, :2], axis=1), 5.0)  # never more than offset
 
 
-def test_conflict_is_a_neighbour_plan_within_reach_at_the_same_step():
-    t = np.arange(5.0)
-    own = np.column_stack([t, 0 * t])
-    near = np.column_stack([10 - t, 0 * t + 1.0])[None]  # head-on, 1 apart sideways at t = 5
-    far = np.column_stack([t, 0 * t + 20.0])[None]
-    assert not in_conflict(own, near, np.ones(1), (0, 1), 2.2)  # closest at step 4: |(4,0)-(6,1)| = 2.24
-    assert in_conflict(own, near, np.ones(1), (0, 1), 2.5)
-    assert not in_conflict(own, far, np.ones(1), (0, 1), 10.0)
-    assert not in_conflict(own, near, np.zeros(1), (0, 1), 2.5)  # inactive (stale) neighbours do not count
-    assert not in_conflict(None, near, np.ones(1), (0, 1), 2.5)  # nothing planned yet
+def _east(n: int = 5) -> np.ndarray:
+    """A goal trajectory heading east along y = 0 at 1 m per step."""
+    g = np.zeros((n, 6))
+    g[:, 0] = np.arange(n)
+    return g
+
+
+def test_clearing_offset_is_the_least_quarter_unit_that_keeps_the_clearance():
+    goal = _east()
+    head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]  # on the goal's line, coming west
+    far = np.column_stack([np.arange(5.0), np.full(5, 20.0)])[None]
+    # closest at step 4: |(4, -off) - (6, 0)| >= 3 needs off >= sqrt(5) = 2.24: the quarter above is 2.5
+    assert clearing_offset(goal, head_on, np.ones(1), (0, 1), 3.0, unit=2.0) == pytest.approx(2.5)
+    assert clearing_offset(goal, far, np.ones(1), (0, 1), 3.0, unit=2.0) == 0.0
+    assert clearing_offset(goal, head_on, np.zeros(1), (0, 1), 3.0, unit=2.0) == 0.0  # inactive: not a conflict
+    # a neighbour sitting on the line to the right as well: no offset within RANGE clears, the largest is kept
+    wall = np.concatenate([head_on, head_on - [0.0, 3.0], head_on - [0.0, 6.0]])
+    assert clearing_offset(goal, wall, np.ones(3), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0 * RANGE)
+
+
+def test_right_of_way_grows_at_once_and_relaxes_slowly():
+    rule = RightOfWay(unit=2.0, clearance=3.0, position=(0, 1))
+    head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]
+    moved = rule(_east(), head_on, np.ones(1), dt=0.1)
+    assert rule.offset == pytest.approx(2.5)
+    np.testing.assert_allclose(moved[:, 1], -2.5)  # to the right of an eastward heading
+    clear = rule(_east(), head_on, np.zeros(1), dt=0.1)  # the neighbour gone: back by 0.5 m/s * 0.1 s
+    assert rule.offset == pytest.approx(2.45)
+    np.testing.assert_allclose(clear[:, 1], -2.45)
 
 
 def test_path_clock_keeps_reference_time_while_the_vehicle_keeps_up_and_waits_otherwise():
