@@ -59,7 +59,7 @@ def bench_transitions(
     agents: str = typer.Option("4,8,16", "--agents", help="Fleet sizes N, comma separated."),
     trials: int = typer.Option(20, "--trials", min=1, help="Trials K per N (antipodal and random alternately)."),
     jobs: int = typer.Option(1, "--jobs", min=1, help="Trials run at once, each its own OS process."),
-    keep_right: float = typer.Option(1.0, "--keep-right", min=0.0, help="Goal offset in R_min; 0: plain potential."),
+    keep_right: float = typer.Option(1.0, "--keep-right", min=0.0, help="Right-of-way offset unit, R_min; 0: off."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Labelled point-to-point transitions: success rate (95 % Wilson interval) per N, separation, fallbacks."""

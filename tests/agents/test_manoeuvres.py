@@ -35,9 +35,9 @@ def test_clearing_offset_is_the_least_quarter_unit_that_keeps_the_clearance():
     assert clearing_offset(goal, head_on, np.ones(1), (0, 1), 3.0, unit=2.0) == pytest.approx(2.5)
     assert clearing_offset(goal, far, np.ones(1), (0, 1), 3.0, unit=2.0) == 0.0
     assert clearing_offset(goal, head_on, np.zeros(1), (0, 1), 3.0, unit=2.0) == 0.0  # inactive: not a conflict
-    # a neighbour sitting on the line to the right as well: no offset within RANGE clears, the largest is kept
-    wall = np.concatenate([head_on, head_on - [0.0, 3.0], head_on - [0.0, 6.0]])
-    assert clearing_offset(goal, wall, np.ones(3), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0 * RANGE)
+    # neighbours all along the right as far as RANGE reaches: nothing clears, one unit is kept
+    wall = np.concatenate([head_on - [0.0, y] for y in np.arange(0.0, 2.0 * RANGE + 3.1, 1.0)])
+    assert clearing_offset(goal, wall, np.ones(len(wall)), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0)
 
 
 def test_right_of_way_grows_at_once_and_relaxes_slowly():
