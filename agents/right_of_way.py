@@ -13,9 +13,8 @@ quarter ``unit`` (up to ``RANGE`` units) that keeps it ``clearance`` away
 from every active neighbour's plan at every step. Head-on pairs then pass
 left to left, a crossing vehicle passes behind one coming from its right,
 N-way crossings turn into a roundabout. Where no offset clears (a crowd),
-the goal moves one unit, main's roundabout, and the separation penalty
-keeps its spacing (an offset of RANGE units there sent eight swapping AUVs
-dashing through the centre, decisions D-T3). The
+the goal moves RANGE units, main's roundabout, and the separation penalty
+keeps its spacing. The
 offset relaxes back at ``RELAX`` (m/s) once the way is clear, so the goal
 does not jump back and forth. The OCP, the potential and its bounds (the
 small-gain constants [5.93]) are untouched: only the goal the agent tracks
@@ -26,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-RANGE = 3.0  # the largest offset, in units
+RANGE = 1.0  # the largest offset, in units (3 made the swap of eight too slow, decisions D-T3)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
 
 
@@ -43,8 +42,8 @@ def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
 def clearing_offset(goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray, position: tuple[int, ...],
                     clearance: float, unit: float) -> float:
     """The least offset to the right, in quarters of ``unit`` up to RANGE units, at which the goal
-    trajectory stays ``clearance`` from every active neighbour plan at the same step; one unit when
-    none does (a crowd: the roundabout of one unit, whose spacing the separation penalty keeps)."""
+    trajectory stays ``clearance`` from every active neighbour plan at the same step; RANGE units
+    when none does (a crowd: the roundabout, whose spacing the separation penalty keeps)."""
     live = neighbours[active > 0][:, :, list(position)]
     if not len(live):
         return 0.0
@@ -52,7 +51,7 @@ def clearing_offset(goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray
         g = keep_right(goal, off)[:, list(position)]
         if np.min(np.linalg.norm(live - g[None], axis=2)) >= clearance:
             return float(off)
-    return float(unit)
+    return float(RANGE * unit)
 
 
 class RightOfWay:
