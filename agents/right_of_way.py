@@ -9,23 +9,26 @@ escapes from the conflict at the horizon's end are a violated turn-rate bound
 or a dash (decisions D-T3 measured both). The rule therefore moves the goal
 itself, the same way for everyone, as the rules of the road do: the goal
 trajectory moves to the right of its heading by the least multiple of a
-quarter ``unit`` (up to ``RANGE`` units) that keeps it ``clearance`` away
-from every active neighbour's plan at every step. Head-on pairs then pass
-left to left, a crossing vehicle passes behind one coming from its right,
-N-way crossings turn into a roundabout. Where no offset clears (a crowd),
-the goal moves RANGE units, main's roundabout, and the separation penalty
-keeps its spacing. The
-offset relaxes back at ``RELAX`` (m/s) once the way is clear, so the goal
-does not jump back and forth. The OCP, the potential and its bounds (the
-small-gain constants [5.93]) are untouched: only the goal the agent tracks
-moves, by at most RANGE units.
+quarter ``unit`` that keeps it ``clearance`` away from every active
+neighbour's plan at every step: up to RANGE units when one neighbour's plan
+comes within ``clearance`` of the goal, CROWD_RANGE units when two or more
+do (main's roundabout, whose spacing the separation penalty keeps: larger
+offsets in a crowd sent eight swapping AUVs dashing through the centre and
+circling their goals, decisions D-T3), CROWD_RANGE units where none clears.
+Head-on pairs then pass left to left, a crossing vehicle passes behind one
+coming from its right, N-way crossings turn into a roundabout. The offset
+relaxes back at RELAX (m/s) once the way is clear, so the goal does not jump
+back and forth. The OCP, the potential and its bounds (the small-gain
+constants [5.93]) are untouched: only the goal the agent tracks moves, by
+at most RANGE units.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-RANGE = 1.0  # the largest offset, in units (3 made the swap of eight too slow, decisions D-T3)
+RANGE = 3.0  # the largest offset, in units, against one neighbour
+CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D-T3)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
 
 
@@ -41,17 +44,19 @@ def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
 
 def clearing_offset(goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray, position: tuple[int, ...],
                     clearance: float, unit: float) -> float:
-    """The least offset to the right, in quarters of ``unit`` up to RANGE units, at which the goal
-    trajectory stays ``clearance`` from every active neighbour plan at the same step; RANGE units
-    when none does (a crowd: the roundabout, whose spacing the separation penalty keeps)."""
+    """The least offset to the right, in quarters of ``unit``, at which the goal trajectory stays
+    ``clearance`` from every active neighbour plan at the same step: up to RANGE units against one
+    plan near the goal, CROWD_RANGE against more; CROWD_RANGE units when none clears."""
     live = neighbours[active > 0][:, :, list(position)]
     if not len(live):
         return 0.0
-    for off in unit * np.arange(0.0, RANGE + 1e-9, 0.25):
+    near = np.min(np.linalg.norm(live - goal[None, :, list(position)], axis=2), axis=1) < clearance
+    reach = RANGE if np.sum(near) <= 1 else CROWD_RANGE
+    for off in unit * np.arange(0.0, reach + 1e-9, 0.25):
         g = keep_right(goal, off)[:, list(position)]
         if np.min(np.linalg.norm(live - g[None], axis=2)) >= clearance:
             return float(off)
-    return float(RANGE * unit)
+    return float(CROWD_RANGE * unit)
 
 
 class RightOfWay:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.reference import PathClock, WaypointPath
-from agents.right_of_way import RANGE, RightOfWay, clearing_offset, keep_right
+from agents.right_of_way import CROWD_RANGE, RANGE, RightOfWay, clearing_offset, keep_right
 
 
 def test_keep_right_moves_the_goal_to_the_right_of_its_heading():
@@ -32,16 +32,21 @@ def test_clearing_offset_is_the_least_quarter_unit_that_keeps_the_clearance():
     head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]  # on the goal's line, coming west
     far = np.column_stack([np.arange(5.0), np.full(5, 20.0)])[None]
     # closest at step 4: |(4, -off) - (6, 0)| >= 3 needs off >= sqrt(5) = 2.24: the quarter above is 2.5
-    assert clearing_offset(goal, head_on, np.ones(1), (0, 1), 3.0, unit=2.5 / RANGE) == pytest.approx(2.5)
+    assert clearing_offset(goal, head_on, np.ones(1), (0, 1), 3.0, unit=2.0) == pytest.approx(2.5)
     assert clearing_offset(goal, far, np.ones(1), (0, 1), 3.0, unit=2.0) == 0.0
     assert clearing_offset(goal, head_on, np.zeros(1), (0, 1), 3.0, unit=2.0) == 0.0  # inactive: not a conflict
-    # neighbours all along the right as far as RANGE reaches: nothing clears, the largest offset is kept
-    wall = np.concatenate([head_on - [0.0, y] for y in np.arange(0.0, 2.0 * RANGE + 3.1, 1.0)])
-    assert clearing_offset(goal, wall, np.ones(len(wall)), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0 * RANGE)
+    # a second one 3.5 m to the right, 4.03 from the goal: one conflict still, so up to RANGE units; the
+    # first clear offset passes both, |3.5 - off| >= sqrt(5) too: off >= 5.74, the quarter above is 6
+    beyond = np.concatenate([head_on, head_on - [0.0, 3.5]])
+    assert RANGE == 3.0
+    assert clearing_offset(goal, beyond, np.ones(2), (0, 1), 3.0, unit=2.0) == pytest.approx(6.0)
+    # two in conflict (a crowd): offsets up to CROWD_RANGE units only; none clears, CROWD_RANGE units kept
+    crowd = np.concatenate([head_on, head_on + [0.0, 0.5]])
+    assert clearing_offset(goal, crowd, np.ones(2), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0 * CROWD_RANGE)
 
 
 def test_right_of_way_grows_at_once_and_relaxes_slowly():
-    rule = RightOfWay(unit=2.5 / RANGE, clearance=3.0, position=(0, 1))
+    rule = RightOfWay(unit=2.0, clearance=3.0, position=(0, 1))
     head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]
     moved = rule(_east(), head_on, np.ones(1), dt=0.1)
     assert rule.offset == pytest.approx(2.5)
