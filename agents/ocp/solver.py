@@ -1,21 +1,9 @@
-"""Compile an OcpProblem once into a CasADi NLP; solve it every step with new parameters.
+"""Compile an OcpProblem once into a CasADi NLP (agents/ocp/nlp.py); solve it every step with new parameters.
 
-Single shooting: the decisions are u_0..u_{Nc-1} only; states are rolled out
-with the nominal model, and u_l = sat(u_ref + K (z_l - g_l)) for l >= Nc
-[3.14]. The multiplicative potential J (1 + Phi) [5.27] couples all stages,
-so the NLP is dense anyway and single shooting keeps it smallest (m Nc
-variables) for the dense SQP of agents/ocp/sqp.py.
-
-Tightened state boxes [5.42] enter through the constraint bounds (lbg/ubg),
-which CasADi takes at every call, so the tightening radii change nothing that
-is compiled. Inputs stay hard (decision bounds); the state boxes and the
-terminal set are soft: one slack s >= 0 per constrained row and step
-relaxes it, and the cost pays the exact L1 penalty mu sum(s) (docs/decisions.md
-D29; a slack shared by the horizon let the plan spend a violation the
-terminal law's tail forced anyway at every step, the first included). So the NLP, and every QP of
-the SQP started from a point whose slacks cover its violation, has a
-solution from any measured state; where the hard problem is feasible and mu
-exceeds its multipliers, the slacks are 0 at the optimum.
+Every solve starts from slacks that cover the warm start's violation, so the
+NLP, and every QP of the SQP, has a solution from any measured state; where
+the hard problem is feasible and mu exceeds its multipliers, the slacks are 0
+at the optimum (docs/decisions.md D29).
 """
 
 from __future__ import annotations
@@ -30,13 +18,16 @@ from enum import StrEnum
 import casadi as ca
 import numpy as np
 
-from agents.ocp.collision_potential import smooth_potential
-from agents.ocp.problem import OcpProblem, PotentialMode, StepParams
+from agents.ocp.codegen import Codegen
+from agents.ocp.nlp import transcribe
+from agents.ocp.problem import OcpProblem, StepParams
 from agents.ocp.sqp import DenseSqp, SqpOptions
 
 # Constraint residual accepted as feasible after a solve: well above the
 # solvers' own primal tolerance (1e-6), far below any physical margin.
 FEASIBILITY_TOL = 1e-5
+
+
 class SolverKind(StrEnum):
     sqp = "sqp"  # agents/ocp/sqp.py with qpOASES: the default, chosen by `dnmpc bench solver`
     ipopt = "ipopt"  # IPOPT with its default options: the benchmark baseline
@@ -65,104 +56,24 @@ class Solution:
 class OcpSolver:
     """The compiled solver of one OcpProblem; ``solve`` per step."""
 
-    def __init__(self, problem: OcpProblem, kind: SolverKind = SolverKind.sqp, sqp: SqpOptions | None = None):
+    def __init__(self, problem: OcpProblem, kind: SolverKind = SolverKind.sqp, sqp: SqpOptions | None = None,
+                 codegen: Codegen | None = None):
+        """``codegen``: how the SQP's functions are compiled (agents/ocp/codegen.py; None: $DNMPC_CODEGEN)."""
         self.problem = problem
         self.kind = SolverKind(kind)
-        pb, mdl = problem, problem.model
-        n, m, nz, Np, Nc, M = mdl.n, mdl.m, mdl.nz, pb.Np, pb.Nc, pb.n_neighbours
-        U = ca.SX.sym("U", m, Nc)
-        x0 = ca.SX.sym("x0", n)
-        goal = ca.SX.sym("goal", nz, Np + 1)
-        u_ref = ca.SX.sym("u_ref", m)
-        plans = [ca.SX.sym(f"z{j}", nz, Np + 1) for j in range(M)]
-        active = ca.SX.sym("active", M)
-        align = ca.SX.sym("align", nz, M)
-        rho = ca.SX.sym("rho", Np + 1)  # rho_x,k + rho_w,k of [5.24]
-        rows = list(pb.constrained_states)
-        n_terminal = (Np + 1 - Nc) if pb.terminal_level is not None else 0
-        n_slack = Np * len(rows) + n_terminal
-        slack = ca.SX.sym("slack", n_slack)  # one per hard row: the boxes step by step, then the terminal set
-
-        # J = |r|^2 with r the stacked weighted residuals of [5.95].
-        LQ, LR, LQf = (ca.DM(_sqrtm(a)) for a in (pb.Q, pb.R, pb.Qf))
-        LS = [ca.DM(_sqrtm(s)) for s in pb.S]
-        ulo, uhi = ca.DM(mdl.u_lower), ca.DM(mdl.u_upper)
-        zs_, gs_, us_ = ca.SX.sym("z", nz), ca.SX.sym("g", nz), ca.SX.sym("u_ref", m)
-        e = zs_ - gs_
-        if pb.heading_frame:  # fleet coordinates (x, y, theta, xdot, ydot, thetadot): rotate by -theta_g
-            c, s = ca.cos(gs_[2]), ca.sin(gs_[2])
-            e = ca.vertcat(c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2],
-                           c * e[3] + s * e[4], -s * e[3] + c * e[4], e[5:])
-        # u = sat(u_ref + K (z - g)) [3.14]; the controller's terminal-law fallback uses it too
-        self.terminal_law = ca.Function("terminal_law", [zs_, gs_, us_],
-                                        [ca.fmin(ca.fmax(us_ + ca.DM(pb.K) @ e, ulo), uhi)])
-        x = x0
-        xs, zs, us, res = [x0], [], [], []
-        for k in range(Np):
-            if k < Nc:
-                u = U[:, k]
-            else:  # terminal law about the goal [3.14], saturated to U
-                z_pre = mdl.output(x, us[-1])
-                u = self.terminal_law(z_pre, goal[:, k], u_ref)
-            z = mdl.output(x, u)
-            res += [LQ @ (z - goal[:, k]), LR @ u]
-            for j in range(M):
-                res.append(ca.sqrt(active[j]) * (LS[j] @ (z - plans[j][:, k] + align[:, j])))
-            zs.append(z)
-            us.append(u)
-            x = mdl.f(x, u)
-            xs.append(x)
-        z_end = mdl.output(x, us[-1])
-        zs.append(z_end)
-        res.append(LQf @ (z_end - goal[:, Np]))
-        residuals = ca.vertcat(*res)
-        J = ca.sumsqr(residuals)
-
-        phi = 0
-        if pb.collision is not None and M:
-            pos = list(mdl.position)
-            Z = ca.horzcat(*zs).T
-            for j in range(M):
-                phi += active[j] * smooth_potential(Z[:, pos], plans[j].T[:, pos], rho, pb.collision)
-        if pb.collision is None:
-            cost = J
-        elif pb.collision.mode is PotentialMode.multiplicative:
-            cost = J * (1 + phi) + pb.potential_scale * phi  # [5.27] with the cost floor J0 (decisions D6)
-        else:
-            cost = J + pb.potential_scale * phi  # [5.95]
-        cost = cost + pb.slack_penalty * ca.sum1(slack)  # exact L1 penalty of the soft constraints
-
-        # Hard rows h(U) kept for the residual of a plan; each is softened by its slack in g:
-        # x - s <= hi and x + s >= lo for the boxes, e' Qf e - s <= a for the terminal set.
-        hard = []
-        for k in range(1, Np + 1):  # tightened state boxes X~_l [5.42]
-            if rows:
-                hard.append(xs[k][rows])
-        if pb.terminal_level is not None:  # terminal set x~_l in X_f, k = Nc..Np [5.16]
-            for k in range(Nc, Np + 1):
-                e = zs[k] - goal[:, k]
-                hard.append(e.T @ ca.DM(pb.Qf) @ e)
-        h = ca.vertcat(*hard) if hard else ca.SX(0, 1)
-        self._n_box, self._n_terminal, self._n_slack, self._rows = Np * len(rows), n_terminal, n_slack, rows
-        nb = self._n_box
-        g = [h - slack, h[:nb] + slack[:nb]]  # upper rows (boxes, terminal set), lower rows (boxes)
-
-        p = ca.vertcat(x0, ca.vec(goal), u_ref, *[ca.vec(z) for z in plans], active, ca.vec(align), rho)
-        w = ca.vertcat(ca.vec(U), slack)
-        gvec = ca.vertcat(*g) if g else ca.SX(0, 1)
-        nlp = {"x": w, "p": p, "f": cost, "g": gvec}
+        nlp = transcribe(problem)
         with _stdout_to_stderr():  # qpOASES prints its licence banner on stdout when built
             if self.kind is SolverKind.sqp:
-                self._solver = DenseSqp(w, p, cost, gvec, sqp or SqpOptions(), n_scale=Nc * m)
+                self._solver = DenseSqp(nlp.w, nlp.p, nlp.cost, nlp.g, sqp or SqpOptions(),
+                                        n_scale=problem.Nc * problem.model.m, codegen=codegen)
             else:
-                self._solver = ca.nlpsol("ocp", "ipopt", nlp, _IPOPT_OPTIONS)
-        self._trajectory = ca.Function(
-            "trajectory", [w, p], [ca.horzcat(*xs).T, ca.horzcat(*zs).T, ca.horzcat(*us).T, J, phi, cost, gvec,
-                                   h]
-        )
-        self._lbx = np.concatenate([np.tile(mdl.u_lower, Nc), np.zeros(n_slack)])
-        self._ubx = np.concatenate([np.tile(mdl.u_upper, Nc), np.full(n_slack, np.inf)])
-        self.n_params = p.size1()
+                self._solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.w, "p": nlp.p, "f": nlp.cost, "g": nlp.g},
+                                         _IPOPT_OPTIONS)
+        self.terminal_law = nlp.terminal_law
+        self._trajectory = nlp.trajectory
+        self._n_box, self._n_terminal, self._n_slack, self._rows = nlp.n_box, nlp.n_terminal, nlp.n_slack, nlp.rows
+        self._lbx, self._ubx = nlp.lbx, nlp.ubx
+        self.n_params = nlp.p.size1()
 
     def pack(self, sp: StepParams) -> np.ndarray:
         """Parameter vector of a step; missing neighbour data means inactive neighbours."""
@@ -274,12 +185,6 @@ def _stdout_to_stderr():
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
-
-
-def _sqrtm(a: np.ndarray) -> np.ndarray:
-    """Symmetric square root of a positive semidefinite matrix."""
-    vals, vecs = np.linalg.eigh(a)
-    return vecs @ np.diag(np.sqrt(np.maximum(vals, 0.0))) @ vecs.T
 
 
 def _shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:

@@ -22,10 +22,14 @@ it improved on the start by descent (docs/decisions.md D30).
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+
+from agents.ocp.codegen import Codegen, default_mode, load, submit
+from agents.ocp.codegen import key as codegen_key
 
 # Eigenvalue floor relative to the largest |eigenvalue|: keeps the QP
 # strictly convex with a condition number at most 1e8.
@@ -36,6 +40,22 @@ MAX_BACKTRACKS = 30
 # below what the merit can resolve in double precision (costs are O(1e3)):
 # at a feasible point it means the point is stationary.
 NOISE = 1e-10
+
+
+FUNCTION_NAMES = ["sqp_eval", "sqp_hess", "sqp_fg"]
+
+
+def _derivatives(w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> list[ca.Function]:
+    """The SQP's functions, named as FUNCTION_NAMES: (f, grad f, g, Jg), the Hessian of the
+    Lagrangian, (f, g). First derivatives and the Hessian are separate calls: the Hessian is the
+    expensive one (0.65 ms of 0.8 for the AUV at Np = 20 in the VM) and the final KKT check needs
+    only first derivatives."""
+    lam_g = ca.SX.sym("lam_g", g.size1())
+    lag = f + (lam_g.T @ g if g.size1() else 0)
+    jac_g = ca.densify(ca.jacobian(g, w))
+    return [ca.Function("sqp_eval", [w, p], [f, ca.densify(ca.gradient(f, w)), g, jac_g]),
+            ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])]),
+            ca.Function("sqp_fg", [w, p], [f, g])]
 
 
 class _Compiled:
@@ -58,6 +78,10 @@ class _Compiled:
         self._trigger()
         # column-major (CasADi) to numpy shapes; copies, so callers may keep them
         return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes, strict=True)]
+
+    def stats(self) -> dict:
+        """The function's statistics of the last call (a QP's success and return status)."""
+        return self._buf.stats()
 
 
 @dataclass(frozen=True)
@@ -86,22 +110,24 @@ class DenseSqp:
     """min f(w, p) s.t. lbx <= w <= ubx, lbg <= g(w, p) <= ubg, for small dense w."""
 
     def __init__(self, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, options: SqpOptions = SqpOptions(),
-                 n_scale: int | None = None):
+                 n_scale: int | None = None, codegen: Codegen | None = None):
         self.options = options
         self.nw, self.ng = w.size1(), g.size1()
         self._scale = slice(0, self.nw if n_scale is None else n_scale)
-        lam_g = ca.SX.sym("lam_g", self.ng)
-        lag = f + (lam_g.T @ g if self.ng else 0)
-        # First derivatives and the Hessian are separate calls: the Hessian is
-        # the expensive one (0.65 ms of 0.8 for the AUV at Np = 20) and the
-        # final KKT check needs only first derivatives.
-        jac_g = ca.densify(ca.jacobian(g, w))
-        self._eval = _Compiled(ca.Function("sqp_eval", [w, p], [f, ca.densify(ca.gradient(f, w)), g, jac_g]))
-        self._hess = _Compiled(ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])]))
-        self._merit_eval = _Compiled(ca.Function("sqp_fg", [w, p], [f, g]))
+        fg = ca.Function("sqp_fg", [w, p], [f, g])
+        k = codegen_key(fg, inspect.getsource(_derivatives))
+        functions = load(k, FUNCTION_NAMES)
+        if functions is None:  # cold cache: differentiate here, compile for later (or now)
+            functions = _derivatives(w, p, f, g)
+            functions = submit(k, functions, default_mode() if codegen is None else Codegen(codegen)) or functions
+        self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
-        self._qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
-                            {"printLevel": "none", "error_on_fail": False})
+        qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
+                      {"printLevel": "none", "error_on_fail": False})
+        # The QP through the buffer API as well: its dict call converted seven arrays to DM and
+        # back, 0.46 ms of CPU per QP against 0.15 (decisions D-A1).
+        self._qp_call = _Compiled(qp)
+        self._qp_zeros = [np.zeros(qp.nnz_in(i)) for i in range(7, qp.n_in())]  # x0, lam_x0, lam_a0, q, p
 
     @staticmethod
     def _violation(w, g, lbx, ubx, lbg, ubg) -> float:
@@ -135,15 +161,16 @@ class DenseSqp:
             vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
             floor = EIG_FLOOR * max(1.0, np.max(np.abs(vals)))
             hc = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
-            qp_args = {"h": hc, "g": gf, "lbx": lbx - w, "ubx": ubx - w}
             if self.ng:
-                qp_args.update(a=jg, lba=lbg - g, uba=ubg - g)
-            sol = self._qp(**qp_args)
-            if not self._qp.stats()["success"]:
-                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp.stats()['return_status']}", it)
-            d = np.asarray(sol["x"]).ravel()
-            new_lam_x = np.asarray(sol["lam_x"]).ravel()
-            new_lam_g = np.asarray(sol["lam_a"]).ravel() if self.ng else lam_g
+                a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
+            else:
+                a_args = ((), (), ())
+            d, _, new_lam_g, new_lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w, *self._qp_zeros)
+            stats = self._qp_call.stats()
+            if not stats["success"]:
+                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {stats['return_status']}", it)
+            d, new_lam_x = d.ravel(), new_lam_x.ravel()
+            new_lam_g = new_lam_g.ravel() if self.ng else lam_g
             if np.max(np.abs(d), initial=0.0) <= 1e-12 * (1.0 + np.max(np.abs(w))):
                 lam_g, lam_x = new_lam_g, new_lam_x
                 continue  # no step: the next evaluation checks the KKT conditions

@@ -1,0 +1,137 @@
+"""The SQP's CasADi functions as C: generated and compiled once per problem, cached on disk.
+
+A solver's functions are keyed by a hash of what defines them: the serialized
+NLP (cost and constraints, before differentiation), the code that
+differentiates it, the CasADi version and the compiler's flags. A warm cache
+loads the shared library (``ca.external``): no differentiation, no code
+generation, no compiler at process start. A cold cache answers None and the
+caller evaluates its functions in the CasADi VM (about 7x slower for the
+Hessian); the compile runs beside it, in a detached process (``background``)
+or before the call returns (``wait``). One process compiles a key at a time
+(an exclusive lock per key); the library lands by an atomic rename, so 20
+agents starting at once never load a half-written file. Without a compiler
+the VM is used, logged once per process and counted in ``vm_fallbacks``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from enum import StrEnum
+from pathlib import Path
+
+import casadi as ca
+
+log = logging.getLogger("dnmpc.codegen")
+
+CACHE_ENV = "DNMPC_CODEGEN_CACHE"  # cache folder; default ~/.cache/dnmpc/codegen
+MODE_ENV = "DNMPC_CODEGEN"  # the default Codegen mode
+# -O1: the AUV's Hessian at Np = 20 runs in 0.11 ms against 0.44 at -O0 and 0.51 in the VM, and
+# compiles in 25 s of CPU against 6 s (-O2: 0.15 ms wall under load, 91 s), once per problem.
+CFLAGS = ("-O1", "-fPIC", "-shared")
+vm_fallbacks: Counter[str] = Counter()  # why a solver ran in the VM: "no compiler", "compile failed"
+
+
+class Codegen(StrEnum):
+    off = "off"  # the CasADi VM always
+    background = "background"  # cold cache: the VM now, the library for the next process
+    wait = "wait"  # cold cache: compile, then load (benchmarks)
+
+
+def default_mode() -> Codegen:
+    value = os.environ.get(MODE_ENV, Codegen.background.value)
+    try:
+        return Codegen(value)
+    except ValueError:
+        raise ValueError(f"{MODE_ENV}: expected one of {[m.value for m in Codegen]}, got {value!r}") from None
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "dnmpc" / "codegen")
+
+
+def key(defining: ca.Function, recipe: str) -> str:
+    """Hash of a defining function and of the recipe (source text) deriving the compiled ones from it."""
+    h = hashlib.sha256()
+    for part in (ca.__version__, " ".join(CFLAGS), recipe, defining.serialize()):
+        h.update(part.encode())
+    return h.hexdigest()[:32]
+
+
+def load(k: str, names: list[str]) -> list[ca.Function] | None:
+    """The compiled functions of key k, or None if the cache does not hold them (yet)."""
+    lib = cache_dir() / f"{k}.so"
+    if not lib.exists():
+        return None
+    return [ca.external(name, str(lib)) for name in names]
+
+
+def _compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def _fallback(reason: str) -> None:
+    if not vm_fallbacks[reason]:
+        log.warning("codegen: %s: the SQP's functions run in the CasADi VM", reason)
+    vm_fallbacks[reason] += 1
+
+
+def submit(k: str, functions: list[ca.Function], mode: Codegen) -> list[ca.Function] | None:
+    """Generate the C source of key k and compile it as mode says; the loaded functions when compiled now."""
+    if mode is Codegen.off:
+        return None
+    if _compiler() is None:
+        _fallback("no C compiler")
+        return None
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    src = folder / f"{k}.c"
+    if not src.exists():
+        gen = ca.CodeGenerator(f"dnmpc_{k}", {"with_header": False})  # a C identifier
+        for f in functions:
+            gen.add(f)
+        tmp = folder / f"{k}.c.{os.getpid()}"
+        tmp.write_text(gen.dump())
+        os.replace(tmp, src)
+    if mode is Codegen.background:
+        subprocess.Popen([sys.executable, "-m", "agents.ocp.codegen", k], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        return None
+    if not compile_key(k, block=True):
+        _fallback("compile failed")
+        return None
+    return load(k, [f.name() for f in functions])
+
+
+def compile_key(k: str, block: bool) -> bool:
+    """Compile the cached source of key k unless its library exists; True if the library exists after.
+    Without ``block``, a compile of k already running elsewhere is left to finish alone."""
+    folder = cache_dir()
+    lib, src = folder / f"{k}.so", folder / f"{k}.c"
+    with open(folder / f"{k}.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | (0 if block else fcntl.LOCK_NB))
+        except BlockingIOError:
+            return False
+        if lib.exists():
+            src.unlink(missing_ok=True)
+            return True
+        tmp = folder / f"{k}.so.{os.getpid()}"
+        r = subprocess.run([_compiler() or "cc", *CFLAGS, str(src), "-o", str(tmp)], capture_output=True, text=True)
+        if r.returncode != 0:
+            (folder / f"{k}.log").write_text(r.stderr)
+            tmp.unlink(missing_ok=True)
+            return False
+        os.replace(tmp, lib)
+        src.unlink(missing_ok=True)
+        return True
+
+
+if __name__ == "__main__":  # the background compile of submit(): python -m agents.ocp.codegen KEY
+    compile_key(sys.argv[1], block=False)
