@@ -3,8 +3,8 @@
 Runs the triangle for a few simulated seconds with `dnmpc up` (three agent
 processes) once per codec and reads each agent's log: the time from its OS
 process start to its first solve (imports, Zenoh session, solver build,
-ready handshake) and its peak resident memory. The nn codec imports torch
-in the agent, the cheb codec does not: the baseline in the same run. Each
+ready handshake) and its peak resident memory. The shipped codec (nnlm, numpy) and cheb
+do not import torch in the agent, nn does: the three in the same run. Each
 agent reports both on its control channel (bus/events.py); `dnmpc up`
 keeps them with the agent's process in summary.json.
 """
@@ -19,15 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-CODECS = ("nn:8", "nnlm:8", "cheb:8")
+SHIPPED = "nnlm:8"  # the scenarios' codec (docs/decisions.md D-A2)
+CODECS = (SHIPPED, "cheb:8", "nn:8")
 DURATION_S = 3.0
 
 
 def run_codec(codec: str) -> dict:
     text = Path("scenarios/triangle.toml").read_text()
-    if 'codec = "nn:8"' not in text:  # else every run would silently measure the same codec
-        raise RuntimeError('bench agent: scenarios/triangle.toml no longer says codec = "nn:8"')
-    text = text.replace('codec = "nn:8"', f'codec = "{codec}"')
+    if f'codec = "{SHIPPED}"' not in text:  # else every run would silently measure the same codec
+        raise RuntimeError(f'bench agent: scenarios/triangle.toml no longer says codec = "{SHIPPED}"')
+    text = text.replace(f'codec = "{SHIPPED}"', f'codec = "{codec}"')
     with tempfile.TemporaryDirectory() as tmp:
         scenario = Path(tmp) / "bench.toml"
         scenario.write_text(text)
@@ -50,7 +51,7 @@ def run() -> dict:
         print(f"bench agent: triangle with {codec}", file=sys.stderr)
         rows.append(run_codec(codec))
     return {"scenario": "triangle", "duration_s": DURATION_S, "runs": rows,
-            "targets": {"first_solve_s": 3.0, "peak_rss_mb": 150.0}}
+            "targets": {"first_solve_s": 2.0, "peak_rss_mb": 120.0}}
 
 
 def table(result: dict) -> str:

@@ -8,8 +8,9 @@ every agent has two neighbours and the potential [5.26] is active. Each
 agent cooperates with the others (S^ij = 0.25 Q, alignment = the offset of
 their references). (Three agents converging on one point at the same time
 is a degenerate case for this potential: see docs/decisions.md D6.) The
-closed loop runs 200 steps with the default solver (sqpmethod + qpOASES,
-Gauss-Newton Hessian); the baseline re-solves agent 0's every problem of the
+closed loop runs 200 steps with the default solver (the dense SQP of
+agents/ocp/sqp.py, its functions compiled to C: the first run of a horizon
+compiles them, untimed, agents/ocp/codegen.py); the baseline re-solves agent 0's every problem of the
 same run with IPOPT at its default options, interleaved step by step.
 """
 
@@ -23,6 +24,7 @@ import numpy as np
 from agents.controller import Controller
 from agents.models import build_model
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, SolverKind
+from agents.ocp.codegen import Codegen
 from agents.reference import WaypointPath
 from agents.simulate import SimAgent, simulate
 
@@ -58,7 +60,8 @@ def crossing_fleet(Np: int, Nc: int):
         def align(t, i=i, others=others):
             return np.array([paths[i](t)[0] - paths[j](t)[0] for j in others])
 
-        agents.append((SimAgent(Controller(OcpSolver(pb)), mdl, x0, goal, neighbours=others), align))
+        solver = OcpSolver(pb, codegen=Codegen.wait)
+        agents.append((SimAgent(Controller(solver), mdl, x0, goal, neighbours=others), align))
     return agents, problems
 
 

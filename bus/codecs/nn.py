@@ -86,12 +86,15 @@ def train_hidden(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     return q[:h].copy(), q[h:].copy()
 
 
-def _projected_residual(p: np.ndarray, s: np.ndarray, xn: np.ndarray) -> np.ndarray:
-    """The fit's residual with the output layer solved for the hidden weights p = (a, b)."""
-    h = p.size // 2
-    phi = np.hstack([_features(s, p[:h], p[h:]), np.ones((s.size, 1))])
-    sol = np.linalg.solve(phi.T @ phi + RIDGE * np.eye(h + 1), phi.T @ xn)
-    return (phi @ sol - xn).ravel()
+def _projected_residuals(P: np.ndarray, s: np.ndarray, xn: np.ndarray) -> np.ndarray:
+    """The fit's residuals, one row per set of hidden weights P[i] = (a, b), each with its output
+    layer solved: batched, so the Jacobian's 2H + 1 fits cost one numpy call, not 2H + 1."""
+    h = P.shape[1] // 2
+    feats = np.tanh(s[None, :, None] * P[:, None, :h] + P[:, None, h:])
+    phi = np.concatenate([feats, np.ones((P.shape[0], s.size, 1))], axis=2)
+    phit = phi.transpose(0, 2, 1)
+    sol = np.linalg.solve(phit @ phi + RIDGE * np.eye(h + 1), phit @ xn)
+    return (phi @ sol - xn).reshape(P.shape[0], -1)
 
 
 # Levenberg-Marquardt damping: start, bounds, and the factors of a rejected / accepted step.
@@ -108,15 +111,15 @@ def train_hidden_lm(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarra
     problem as train_hidden, without torch in the process. Never returns a worse fit."""
     lam, lam_min, lam_max, up, down = LM_DAMPING
     p = np.concatenate([a, b]).astype(float)
-    r = _projected_residual(p, s, xn)
+    r = _projected_residuals(p[None], s, xn)[0]
     cost = r @ r
     eye = np.eye(p.size)
     for _ in range(iterations):
-        J = np.column_stack([(_projected_residual(p + FD_STEP * e, s, xn) - r) / FD_STEP for e in eye])
+        J = ((_projected_residuals(p + FD_STEP * eye, s, xn) - r) / FD_STEP).T
         A, g = J.T @ J, J.T @ r
         while lam <= lam_max:
             step = np.linalg.solve(A + lam * (np.diag(np.diag(A)) + 1e-12 * eye), -g)
-            r_new = _projected_residual(p + step, s, xn)
+            r_new = _projected_residuals((p + step)[None], s, xn)[0]
             if np.isfinite(r_new).all() and r_new @ r_new < cost:
                 p, r, cost = p + step, r_new, r_new @ r_new
                 lam = max(lam * down, lam_min)

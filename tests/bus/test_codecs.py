@@ -111,7 +111,7 @@ def test_nn_warm_start_does_not_lose_accuracy():
 def test_nnlm_sends_the_nn_network_and_never_fits_worse_than_its_start():
     """nnlm:8 and nn:8 share the network and payload layout; its LM steps only ever lower the fit's
     residual, so the trained fit is at least as good as the untrained basis (iterations = 0)."""
-    from bus.codecs.nn import NNLMCodec, _projected_residual, initial_hidden, train_hidden_lm
+    from bus.codecs.nn import NNLMCodec, _projected_residuals, initial_hidden, train_hidden_lm
 
     t = 0.1 * np.arange(30)
     x = np.column_stack([10 * np.cos(0.4 * t), 10 * np.sin(0.4 * t), 0.4 * t, np.sin(2 * t)])
@@ -120,9 +120,9 @@ def test_nnlm_sends_the_nn_network_and_never_fits_worse_than_its_start():
     s = 2 * t / t[-1] - 1
     xn = (x - x.mean(0)) / (np.ptp(x, 0) / 2)
     a0, b0 = initial_hidden(8)
-    start = _projected_residual(np.concatenate([a0, b0]), s, xn)
+    start = _projected_residuals(np.concatenate([a0, b0])[None], s, xn)[0]
     a, b = train_hidden_lm(s, xn, a0, b0, iterations=6)
-    end = _projected_residual(np.concatenate([a, b]), s, xn)
+    end = _projected_residuals(np.concatenate([a, b])[None], s, xn)[0]
     assert end @ end < start @ start
     cold = NNLMCodec(8, iterations=0)
     err = lambda c: np.max(np.abs(c.decode(c.encode(t, x), t, 4)(t) - x))  # noqa: E731
