@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import importlib
 import logging
 import os
 import shutil
 import subprocess
 import sys
 from collections import Counter
+from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
 
@@ -82,35 +84,38 @@ def _fallback(reason: str) -> None:
     vm_fallbacks[reason] += 1
 
 
-def submit(k: str, functions: list[ca.Function], mode: Codegen) -> list[ca.Function] | None:
-    """Generate the C source of key k and compile it as mode says; the loaded functions when compiled now."""
-    if mode is Codegen.off:
-        return None
+def submit(k: str, defining: ca.Function, recipe: Callable[[ca.Function], list[ca.Function]],
+           mode: Codegen) -> list[ca.Function] | None:
+    """Compile key k, the functions ``recipe(defining)``, as mode says; the loaded functions if compiled now.
+
+    In the background the detached process rebuilds them from the serialized defining function, so
+    an agent on a cold cache neither generates the C (1.2 s, 4 MB for the AUV) nor waits for it."""
     if _compiler() is None:
         _fallback("no C compiler")
         return None
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    src = folder / f"{k}.c"
-    if not src.exists():
-        gen = ca.CodeGenerator(f"dnmpc_{k}", {"with_header": False})  # a C identifier
-        for f in functions:
-            gen.add(f)
-        tmp = folder / f"{k}.c.{os.getpid()}"
-        tmp.write_text(gen.dump())
-        os.replace(tmp, src)
     if mode is Codegen.background:
-        subprocess.Popen([sys.executable, "-m", "agents.ocp.codegen", k], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        _atomic_write(folder / f"{k}.nlp", defining.serialize())
+        subprocess.Popen([sys.executable, "-m", "agents.ocp.codegen", k, f"{recipe.__module__}:{recipe.__name__}"],
+                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
         return None
-    if not compile_key(k, block=True):
+    functions = recipe(defining)
+    if not compile_key(k, functions, block=True):
         _fallback("compile failed")
         return None
     return load(k, [f.name() for f in functions])
 
 
-def compile_key(k: str, block: bool) -> bool:
-    """Compile the cached source of key k unless its library exists; True if the library exists after.
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f"{path.name}.{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def compile_key(k: str, functions: list[ca.Function], block: bool) -> bool:
+    """Compile the functions of key k unless its library exists; True if the library exists after.
     Without ``block``, a compile of k already running elsewhere is left to finish alone."""
     folder = cache_dir()
     lib, src = folder / f"{k}.so", folder / f"{k}.c"
@@ -120,18 +125,31 @@ def compile_key(k: str, block: bool) -> bool:
         except BlockingIOError:
             return False
         if lib.exists():
-            src.unlink(missing_ok=True)
             return True
+        gen = ca.CodeGenerator(f"dnmpc_{k}", {"with_header": False})  # the name must be a C identifier
+        for f in functions:
+            gen.add(f)
+        _atomic_write(src, gen.dump())
         tmp = folder / f"{k}.so.{os.getpid()}"
         r = subprocess.run([_compiler() or "cc", *CFLAGS, str(src), "-o", str(tmp)], capture_output=True, text=True)
+        src.unlink()
         if r.returncode != 0:
             (folder / f"{k}.log").write_text(r.stderr)
             tmp.unlink(missing_ok=True)
             return False
         os.replace(tmp, lib)
-        src.unlink(missing_ok=True)
         return True
 
 
-if __name__ == "__main__":  # the background compile of submit(): python -m agents.ocp.codegen KEY
-    compile_key(sys.argv[1], block=False)
+def _compile_in_background(k: str, recipe_name: str) -> None:
+    """python -m agents.ocp.codegen KEY MODULE:FUNCTION, started by submit()."""
+    module, _, name = recipe_name.partition(":")
+    recipe = getattr(importlib.import_module(module), name)
+    nlp = cache_dir() / f"{k}.nlp"
+    defining = ca.Function.deserialize(nlp.read_text())
+    compile_key(k, recipe(defining), block=False)
+    nlp.unlink(missing_ok=True)
+
+
+if __name__ == "__main__":
+    _compile_in_background(sys.argv[1], sys.argv[2])

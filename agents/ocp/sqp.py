@@ -45,6 +45,12 @@ NOISE = 1e-10
 FUNCTION_NAMES = ["sqp_eval", "sqp_hess", "sqp_fg"]
 
 
+def derivatives(fg: ca.Function) -> list[ca.Function]:
+    """The SQP's functions of the NLP fg: (w, p) -> (f, g), named as FUNCTION_NAMES."""
+    w, p = fg.sx_in()
+    return _derivatives(w, p, *fg.call([w, p]))
+
+
 def _derivatives(w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> list[ca.Function]:
     """The SQP's functions, named as FUNCTION_NAMES: (f, grad f, g, Jg), the Hessian of the
     Lagrangian, (f, g). First derivatives and the Hessian are separate calls: the Hessian is the
@@ -63,6 +69,7 @@ class _Compiled:
     no DM conversion per call, which cost about as much as the evaluation."""
 
     def __init__(self, f: ca.Function):
+        self.function = f
         self._buf, self._trigger = f.buffer()
         self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
@@ -115,11 +122,13 @@ class DenseSqp:
         self.nw, self.ng = w.size1(), g.size1()
         self._scale = slice(0, self.nw if n_scale is None else n_scale)
         fg = ca.Function("sqp_fg", [w, p], [f, g])
-        k = codegen_key(fg, inspect.getsource(_derivatives))
-        functions = load(k, FUNCTION_NAMES)
-        if functions is None:  # cold cache: differentiate here, compile for later (or now)
-            functions = _derivatives(w, p, f, g)
-            functions = submit(k, functions, default_mode() if codegen is None else Codegen(codegen)) or functions
+        mode = default_mode() if codegen is None else Codegen(codegen)
+        functions = None
+        if mode is not Codegen.off:
+            k = codegen_key(fg, inspect.getsource(_derivatives))
+            # a cold cache: compile for later (or now) and differentiate here meanwhile
+            functions = load(k, FUNCTION_NAMES) or submit(k, fg, derivatives, mode)
+        functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
         qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},

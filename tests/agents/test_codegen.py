@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -40,16 +42,33 @@ def test_compiled_solver_matches_the_closed_form_and_loads_from_the_cache(cache)
     stamp = libraries[0].stat().st_mtime_ns
     again = DenseSqp(*small_nlp(), codegen=Codegen.wait)  # the same problem: the cache, no compile
     assert libraries[0].stat().st_mtime_ns == stamp
-    assert isinstance(again._hess, type(sqp._hess)) and list(cache.glob("*.so")) == libraries
+    assert not again._hess.function.is_a("SXFunction") and list(cache.glob("*.so")) == libraries
     np.testing.assert_array_equal(solve(again, 1.0).w, res.w)
 
 
 def test_vm_and_compiled_agree(cache):
-    vm = solve(DenseSqp(*small_nlp(), codegen=Codegen.off), 0.5)
-    assert not list(cache.iterdir())  # off: nothing generated
+    DenseSqp(*small_nlp(), codegen=Codegen.wait)
+    off = DenseSqp(*small_nlp(), codegen=Codegen.off)
+    assert off._hess.function.is_a("SXFunction")  # off: the VM, even with the library there
+    vm = solve(off, 0.5)
     compiled = solve(DenseSqp(*small_nlp(), codegen=Codegen.wait), 0.5)
     np.testing.assert_allclose(compiled.w, vm.w, rtol=0, atol=1e-12)
     assert compiled.iterations == vm.iterations
+
+
+def test_a_background_compile_leaves_the_library_for_the_next_solver(cache):
+    vm = DenseSqp(*small_nlp(), codegen=Codegen.background)  # cold: the VM now, gcc in a detached process
+    np.testing.assert_allclose(solve(vm, 1.0).w, [0.0, 1.0], atol=1e-8)
+    deadline = time.monotonic() + 120
+    while not list(cache.glob("*.so")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(list(cache.glob("*.so"))) == 1
+    while list(cache.glob("*.nlp")) and time.monotonic() < deadline:  # the compiler process tidies up last
+        time.sleep(0.2)
+    assert sorted(p.suffix for p in cache.iterdir()) == [".lock", ".so"]
+    compiled = DenseSqp(*small_nlp(), codegen=Codegen.background)
+    assert not compiled._hess.function.is_a("SXFunction") and vm._hess.function.is_a("SXFunction")
+    np.testing.assert_allclose(solve(compiled, 1.0).w, solve(vm, 1.0).w, rtol=0, atol=1e-12)
 
 
 def test_a_different_problem_gets_its_own_library(cache):
