@@ -84,9 +84,10 @@ def _fallback(reason: str) -> None:
     vm_fallbacks[reason] += 1
 
 
-def submit(k: str, defining: ca.Function, recipe: Callable[[ca.Function], list[ca.Function]],
+def submit(k: str, defining: ca.Function, recipe: Callable[[ca.Function], list[ca.Function]], names: list[str],
            mode: Codegen) -> list[ca.Function] | None:
-    """Compile key k, the functions ``recipe(defining)``, as mode says; the loaded functions if compiled now.
+    """Compile key k, the functions ``recipe(defining)`` called names, as mode says; the loaded functions
+    if compiled now.
 
     In the background the detached process rebuilds them from the serialized defining function, so
     an agent on a cold cache neither generates the C (1.2 s, 4 MB for the AUV) nor waits for it."""
@@ -96,16 +97,26 @@ def submit(k: str, defining: ca.Function, recipe: Callable[[ca.Function], list[c
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     if mode is Codegen.background:
+        if _compiling(k):  # 20 agents starting at once start one compiler, not 20
+            return None
         _atomic_write(folder / f"{k}.nlp", defining.serialize())
         subprocess.Popen([sys.executable, "-m", "agents.ocp.codegen", k, f"{recipe.__module__}:{recipe.__name__}"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                          start_new_session=True)
         return None
-    functions = recipe(defining)
-    if not compile_key(k, functions, block=True):
+    if not compile_key(k, lambda: recipe(defining), block=True):
         _fallback("compile failed")
         return None
-    return load(k, [f.name() for f in functions])
+    return load(k, names)
+
+
+def _compiling(k: str) -> bool:
+    with open(cache_dir() / f"{k}.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        return False  # closing the file releases the lock
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -114,9 +125,9 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def compile_key(k: str, functions: list[ca.Function], block: bool) -> bool:
-    """Compile the functions of key k unless its library exists; True if the library exists after.
-    Without ``block``, a compile of k already running elsewhere is left to finish alone."""
+def compile_key(k: str, build: Callable[[], list[ca.Function]], block: bool) -> bool:
+    """Compile the functions ``build()`` of key k unless its library exists; True if the library exists
+    after. Without ``block``, a compile of k already running elsewhere is left to finish alone."""
     folder = cache_dir()
     lib, src = folder / f"{k}.so", folder / f"{k}.c"
     with open(folder / f"{k}.lock", "w") as lock:
@@ -127,7 +138,7 @@ def compile_key(k: str, functions: list[ca.Function], block: bool) -> bool:
         if lib.exists():
             return True
         gen = ca.CodeGenerator(f"dnmpc_{k}", {"with_header": False})  # the name must be a C identifier
-        for f in functions:
+        for f in build():
             gen.add(f)
         _atomic_write(src, gen.dump())
         tmp = folder / f"{k}.so.{os.getpid()}"
@@ -147,7 +158,7 @@ def _compile_in_background(k: str, recipe_name: str) -> None:
     recipe = getattr(importlib.import_module(module), name)
     nlp = cache_dir() / f"{k}.nlp"
     defining = ca.Function.deserialize(nlp.read_text())
-    compile_key(k, recipe(defining), block=False)
+    compile_key(k, lambda: recipe(defining), block=False)
     nlp.unlink(missing_ok=True)
 
 

@@ -127,7 +127,7 @@ class DenseSqp:
         if mode is not Codegen.off:
             k = codegen_key(fg, inspect.getsource(_derivatives))
             # a cold cache: compile for later (or now) and differentiate here meanwhile
-            functions = load(k, FUNCTION_NAMES) or submit(k, fg, derivatives, mode)
+            functions = load(k, FUNCTION_NAMES) or submit(k, fg, derivatives, FUNCTION_NAMES, mode)
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
