@@ -114,9 +114,9 @@ class OcpSolver:
         return (np.concatenate([np.full(len(hi), -np.inf), lo[:nb]]),
                 np.concatenate([hi, np.full(nb, np.inf)]))
 
-    def slacks(self, sp: StepParams, U: np.ndarray) -> np.ndarray:
-        """The smallest slacks that make decisions U feasible: each hard row's violation."""
-        p = self.pack(sp)
+    def slacks(self, sp: StepParams, U: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
+        """The smallest slacks that make decisions U feasible: each hard row's violation (p: sp packed)."""
+        p = self.pack(sp) if p is None else p
         h = np.asarray(self._trajectory(np.concatenate([np.ravel(U), np.zeros(self._n_slack)]), p)[-1]).ravel()
         lo, hi = self.hard_bounds(sp)
         return np.maximum(np.maximum(lo - h, h - hi), 0.0)
@@ -131,7 +131,7 @@ class OcpSolver:
                            (pb.Nc, 1))
         warm = np.clip(np.asarray(warm, dtype=float), mdl.u_lower, mdl.u_upper)
         # Slacks that cover the warm start's violation: the SQP starts feasible, so its QPs are too.
-        w0 = np.concatenate([warm.ravel(), self.slacks(sp, warm)])
+        w0 = np.concatenate([warm.ravel(), self.slacks(sp, warm, p)])
         t0 = time.perf_counter()
         if self.kind is SolverKind.sqp:
             res = self._solver.solve(w0, p, self._lbx, self._ubx, lbg, ubg)
@@ -149,7 +149,7 @@ class OcpSolver:
         """The plan, cost and slacks of given decisions (no optimisation)."""
         p = self.pack(sp)
         lbg, ubg = self.bounds(sp)
-        w = np.concatenate([np.asarray(U, dtype=float).ravel(), self.slacks(sp, U)])
+        w = np.concatenate([np.asarray(U, dtype=float).ravel(), self.slacks(sp, U, p)])
         return self._solution(w, p, lbg, ubg, True, "evaluated", 0, 0.0)
 
     def _solution(self, w, p, lbg, ubg, ok, status, iters, solve_ms) -> Solution:
