@@ -37,7 +37,7 @@ MODE_ENV = "DNMPC_CODEGEN"  # the default Codegen mode
 # -O1: the AUV's Hessian at Np = 20 runs in 0.11 ms against 0.44 at -O0 and 0.51 in the VM, and
 # compiles in 25 s of CPU against 6 s (-O2: 0.15 ms wall under load, 91 s), once per problem.
 CFLAGS = ("-O1", "-fPIC", "-shared")
-vm_fallbacks: Counter[str] = Counter()  # why a solver ran in the VM: "no compiler", "compile failed"
+vm_fallbacks: Counter[str] = Counter()  # why a solver ran in the VM: "no C compiler", "compile failed ..."
 
 
 class Codegen(StrEnum):
@@ -96,6 +96,9 @@ def submit(k: str, defining: ca.Function, recipe: Callable[[ca.Function], list[c
         return None
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
+    if (folder / f"{k}.log").exists():  # the compiler's errors: not retried by every process start
+        _fallback(f"compile failed (see {folder / k}.log)")
+        return None
     if mode is Codegen.background:
         if _compiling(k):  # 20 agents starting at once start one compiler, not 20
             return None

@@ -92,3 +92,17 @@ def test_a_bad_mode_is_named(monkeypatch):
     monkeypatch.setenv(codegen.MODE_ENV, "fast")
     with pytest.raises(ValueError, match="DNMPC_CODEGEN"):
         codegen.default_mode()
+
+
+def test_a_failed_compile_is_logged_and_not_retried(cache, monkeypatch, tmp_path_factory):
+    fake = tmp_path_factory.mktemp("bin") / "cc"
+    fake.write_text("#!/bin/sh\necho 'cc: no such luck' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    res = solve(DenseSqp(*small_nlp(), codegen=Codegen.wait), 1.0)
+    np.testing.assert_allclose(res.w, [0.0, 1.0], atol=1e-8)  # the VM solved it
+    (log,) = cache.glob("*.log")
+    assert "no such luck" in log.read_text() and not list(cache.glob("*.so"))
+    fake.write_text(f"#!/bin/sh\ntouch {cache / 'called'}\nexit 1\n")
+    DenseSqp(*small_nlp(), codegen=Codegen.wait)
+    assert not (cache / "called").exists() and not list(cache.glob("*.so"))
