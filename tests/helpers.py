@@ -17,12 +17,6 @@ def scenario_variant(tmp_path: Path, source: str, old: str, new: str, name: str 
     return path
 
 
-def lean(tmp_path: Path, source: str, name: str | None = None) -> Path:
-    """A shipped scenario on nnlm:8 instead of nn:8: the same network trained without torch, for
-    fleet tests where the codec is not under test (an nn agent spends 2.8 s importing torch)."""
-    return scenario_variant(tmp_path, source, 'codec = "nn:8"', 'codec = "nnlm:8"', name or Path(source).name)
-
-
 def line_fleet(tmp_path: Path, n: int, codec: str = "nnlm:8", extra: str = "") -> Path:
     """v5's settings with ``n`` AUVs in a column behind the leader (15 apart on its 45-degree heading),
     each receiving from the ones beside it: a fleet of any size for the launcher's tests. ``extra``:
@@ -30,7 +24,7 @@ def line_fleet(tmp_path: Path, n: int, codec: str = "nnlm:8", extra: str = "") -
     text = Path("scenarios/v5.toml").read_text()
     head, rest = text.split("[[agents]]", 1)
     tail = rest[rest.index("[network]"):]
-    head = head.replace('name = "v5"', f'name = "line{n}"').replace('codec = "nn:8"', f'codec = "{codec}"\n{extra}')
+    head = head.replace('name = "v5"', f'name = "line{n}"').replace('codec = "nnlm:8"', f'codec = "{codec}"\n{extra}')
     agents = []
     for k in range(n):
         x = y = -10.6066 * k

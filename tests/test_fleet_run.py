@@ -17,7 +17,7 @@ import pytest
 from agents.process import EXIT_SUPERVISOR_LOST
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.files import load_any
-from tests.helpers import lean, line_fleet, scenario_variant
+from tests.helpers import line_fleet, scenario_variant
 
 pytestmark = pytest.mark.integration
 V5 = pytest.mark.xdist_group("v5")  # under xdist, one worker runs v5_run once for every test that uses it
@@ -30,8 +30,8 @@ def up(scenario: str, out: Path, duration: float) -> subprocess.CompletedProcess
 
 
 @pytest.fixture(scope="module")
-def v5(tmp_path_factory) -> Path:
-    return lean(tmp_path_factory.mktemp("scenario"), "scenarios/v5.toml")
+def v5() -> Path:
+    return Path("scenarios/v5.toml")
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +43,8 @@ def v5_run(tmp_path_factory, v5):
 
 
 @pytest.fixture
-def triangle(tmp_path) -> Path:
-    return lean(tmp_path, "scenarios/triangle.toml")
+def triangle() -> Path:
+    return Path("scenarios/triangle.toml")
 
 
 @V5
@@ -209,8 +209,8 @@ def test_killed_supervisor_leaves_an_incomplete_summary_and_agents_fall_back(tmp
     with EXIT_SUPERVISOR_LOST by themselves (`dnmpc up` does not stop them); the log is intact."""
     scenario = scenario_variant(tmp_path, "scenarios/triangle.toml", "[uncertainty]",
                                 '[[faults]]\nt = 2.0\naction = "kill_supervisor"\n\n[uncertainty]')
-    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nn:8"', 'codec = "cheb:8"\nsupervisor_timeout = 1.0',
-                                name="killed.toml")
+    scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nnlm:8"',
+                                'codec = "cheb:8"\nsupervisor_timeout = 1.0', name="killed.toml")
     r = up(str(scenario), tmp_path / "run", 5.0)
     assert r.returncode == 0, r.stderr[-3000:]  # the schedule asked for it
     s = json.loads((tmp_path / "run" / "summary.json").read_text())

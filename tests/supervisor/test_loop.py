@@ -20,7 +20,7 @@ from supervisor.runtime.loop import Supervisor
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.files import load_any, load_fleet
 from supervisor.scenario.fleet_config import agent_config, supervisor_config
-from tests.helpers import lean, scenario_variant
+from tests.helpers import scenario_variant
 
 RUN = "mem"
 
@@ -30,7 +30,7 @@ def run_fleet(tmp_path: Path, duration: float, clock: str = "lockstep", wrap=Non
     """A scenario (default: the triangle on nnlm:8) for ``duration`` simulated seconds: the supervisor's
     counters and event log; ``wrap(proc)`` may alter an agent."""
     tmp_path.mkdir(parents=True, exist_ok=True)
-    sc = load_fleet(scenario or lean(tmp_path, "scenarios/triangle.toml"))
+    sc = load_fleet(scenario or Path("scenarios/triangle.toml"))
     hub = MemoryTransport()
     procs = [_Process(agent_config(sc, a.id, "memory", RUN), hub) for a in sc.agents]
     for p in procs:
@@ -81,7 +81,7 @@ def test_wall_mode_counts_every_instant_a_stalled_agent_misses(tmp_path):
 @pytest.fixture
 def lone_agent(tmp_path):
     """Agent 1 of the triangle with a 0.3 s supervisor timeout, and a supervisor token to take away."""
-    sc = load_fleet(lean(tmp_path, "scenarios/triangle.toml"))
+    sc = load_fleet(Path("scenarios/triangle.toml"))
     hub = MemoryTransport()
     keys = RunKeys(RUN)
     token = hub.token(keys.alive("supervisor"))
@@ -114,7 +114,7 @@ def test_an_agent_whose_supervisor_stalls_waits_and_stops_on_the_stop_message(lo
 
 
 def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
-    scenario = scenario_variant(tmp_path, str(lean(tmp_path, "scenarios/triangle.toml")),
+    scenario = scenario_variant(tmp_path, str(Path("scenarios/triangle.toml")),
                                 'delay = { dist = "uniform", low = 0.1, high = 0.6 }',
                                 'delay = { dist = "uniform", low = 2.0, high = 3.0 }', name="late.toml")
     core, _ = run_fleet(tmp_path, 2.0, scenario=scenario)
@@ -126,7 +126,7 @@ def test_delays_above_threshold_lose_everything_and_fleet_stays_safe(tmp_path):
 def test_asymmetric_per_link_delays_and_random_loss(tmp_path):
     """1 -> 2 slow, 2 -> 1 fast, 3 -> 1 lossy: each link gets what the scenario says."""
     scenario = scenario_variant(
-        tmp_path, str(lean(tmp_path, "scenarios/triangle.toml")), "[uncertainty]",
+        tmp_path, str(Path("scenarios/triangle.toml")), "[uncertainty]",
         """[[network.links]]
 from = 1
 to = 2
@@ -155,7 +155,7 @@ loss = 0.5
 
 
 def test_heterogeneous_agents_sample_on_their_own_periods(tmp_path):
-    core, ev = run_fleet(tmp_path, 2.0, scenario=lean(tmp_path, "scenarios/hetero.toml"))
+    core, ev = run_fleet(tmp_path, 2.0, scenario=Path("scenarios/hetero.toml"))
     solves = {i: sum(1 for e in ev if e["ev"] == "control" and e["id"] == i) for i in (1, 2, 3)}
     assert solves == {1: 20, 2: 10, 3: 40}  # 2 s at T = 0.1, 0.2 and 0.05
     assert core["solver_failures"] == 0 and core["collisions"] == 0

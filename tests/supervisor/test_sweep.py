@@ -13,7 +13,6 @@ import pytest
 
 from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
 from supervisor.experiments.sweep_figures import wilson
-from tests.helpers import lean
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -69,7 +68,7 @@ def test_unknown_field_is_one_line_naming_it(tmp_path):
 def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
     monkeypatch.chdir(ROOT)
     out = tmp_path / "sweep"
-    triangle = str(lean(tmp_path, "scenarios/triangle.toml"))
+    triangle = "scenarios/triangle.toml"
     params = [parse_param("network.delay.high=0.3,4.0")]  # all delivered; most packets beyond Delta_bar = 1.67
     rows = sweep(triangle, params, [1], out, jobs=2, duration=3.0)
     assert [r["status"] for r in rows] == ["ok", "ok"]

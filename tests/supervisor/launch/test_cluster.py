@@ -21,8 +21,8 @@ from tests.helpers import scenario_variant
 ROOT = Path(__file__).resolve().parents[3]
 RUN_TIMEOUT_S = 120
 T = 0.1  # the triangle's sampling time
-# cheb:8 instead of nn:8: the agents start without torch (2.8 s each), what the test is about stays.
-FAST = ('codec = "nn:8"', 'codec = "cheb:8"')
+# cheb:8 instead of the shipped nnlm:8: the agents encode faster, what the test is about stays.
+FAST = ('codec = "nnlm:8"', 'codec = "cheb:8"')
 # a cap far above what the agent sends (about 50 kbit/s): tbf counts its traffic and changes nothing
 CUT = ("[uncertainty]", "[[network.links]]\nagent = 3\ncut = [[1.0, 3.0]]\nbandwidth_kbit = 2000\n\n[uncertainty]")
 
