@@ -13,7 +13,7 @@ data:
     seed = 1
     duration = 60.0
     r_min = 5.0                      # R_min
-    codec = "nn:8"
+    codec = "nnlm:8"
 
     [reference]                      # the leader's goal: cruise along the way-points
     waypoints = [[0.0, 0.0], [60.0, 60.0], [120.0, 0.0], [180.0, 60.0]]   # two right-angle turns
