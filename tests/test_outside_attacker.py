@@ -17,7 +17,10 @@ from supervisor.runtime.recorder import read_events
 
 ATTACKER = Path(__file__).parent / "attacker.py"
 RUN_TIMEOUT_S = 300
-ARGS = ["scenarios/triangle.toml", "--duration", "3", "--seed", "1"]
+# 8 s: the attacker connects only once the launcher names its endpoint; since the agents start
+# without torch (nnlm:8), a 3 s run on a loaded machine ended once before it had sent anything.
+DURATION_S = 8
+ARGS = ["scenarios/triangle.toml", "--duration", str(DURATION_S), "--seed", "1"]
 
 
 def up(out: Path) -> list[str]:
@@ -76,7 +79,7 @@ def test_outside_attacker_is_refused_and_changes_nothing(tmp_path):
     states = lambda ev: [e["x"] for e in ev if e["ev"] == "state"]  # noqa: E731
     controls = lambda ev: [(e["t"], e["id"], e["u"], e["source"]) for e in ev if e["ev"] == "control"]  # noqa: E731
     fates = lambda ev: sorted((e["t"], e["src"], e["dst"], e["fate"], e["delay"]) for e in ev if e["ev"] == "packet")  # noqa: E731
-    assert len(states(c)) == 31 and states(a) == states(c)
+    assert len(states(c)) == 10 * DURATION_S + 1 and states(a) == states(c)  # T = 0.1 s, and the start
     assert controls(a) == controls(c) and fates(a) == fates(c)
     clean_summary = json.loads((tmp_path / "clean" / "summary.json").read_text())
     assert summary["packets"] == clean_summary["packets"] and summary["solves"] == clean_summary["solves"]
