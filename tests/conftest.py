@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from bus.session import free_endpoint
-from tests.helpers import lean
 
 CHROMIUM = "/usr/bin/chromium"
+
+# The suite's solvers run in the CasADi VM (tests/agents/test_codegen.py sets its own mode): a
+# background compile per new problem shape would leave detached gcc processes, up to minutes of CPU
+# each, behind the tests that started them. Inherited by every process a test starts.
+os.environ.setdefault("DNMPC_CODEGEN", "off")
 
 
 @pytest.fixture
@@ -31,22 +36,13 @@ def browser():
         b.close()
 
 
-def lean_triangle(tmp_path_factory) -> Path:
-    """The triangle on nnlm:8 (the codec is not what these runs test), one copy per session."""
-    path = tmp_path_factory.getbasetemp() / "lean" / "triangle.toml"
-    if not path.exists():
-        path.parent.mkdir(exist_ok=True)
-        lean(path.parent, "scenarios/triangle.toml")
-    return path
-
-
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
     """A one-cell sweep of the triangle's first 3 s (nnlm:8), seed 1: `dnmpc up` in its own process."""
     import dnmpc
 
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep(str(lean_triangle(tmp_path_factory)), {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
+    return out, dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
 
 
 @pytest.fixture(scope="session")
@@ -56,5 +52,5 @@ def triangle_run(tmp_path_factory):
     import dnmpc
 
     out = tmp_path_factory.mktemp("api") / "triangle"
-    return dnmpc.run(dnmpc.Scenario.load(lean_triangle(tmp_path_factory)).with_(duration=3.0), seed=1, out=out,
+    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
                      progress=False)

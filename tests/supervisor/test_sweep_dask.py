@@ -13,7 +13,6 @@ import pytest
 
 from supervisor.experiments.dask_cells import WORKER_FILE
 from supervisor.experiments.sweep import parse_param, sweep
-from tests.helpers import lean
 
 ROOT = Path(__file__).resolve().parents[2]
 DASK = Path(sys.executable).with_name("dask")
@@ -62,7 +61,7 @@ def dask_cluster(tmp_path):
 def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster):
     monkeypatch.chdir(ROOT)
     address, workers = dask_cluster
-    triangle = str(lean(tmp_path, "scenarios/triangle.toml"))
+    triangle = "scenarios/triangle.toml"
     params = [parse_param("network.delay.high=0.3,4.0")]
     here = sweep(triangle, params, [1], tmp_path / "here", jobs=2, duration=2.0)
     there = sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=2.0, scheduler=address)
