@@ -32,6 +32,10 @@ from supervisor.reports.summary import finish_summary
 
 STOP_GRACE_S = 2.0  # every process handles SIGINT within this
 AGENTS_STOP_S = 10.0  # after the supervisor's stop message, for the agents to exit by themselves
+# One BLAS thread per process unless the user says otherwise: a run has more processes than cores, and
+# numpy's eigh of an agent's 36x36 Hessian cost 8 ms of CPU on 2 threads against 0.22 ms on one under
+# load; the matrices are far too small for threads to pay.
+ONE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
 class _Fleet:
@@ -40,7 +44,7 @@ class _Fleet:
 
     def __init__(self, roles: dict[tuple[str, int], list[str]], bar: ProgressBar):
         self.roles, self.bar = roles, bar
-        self.env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.env = {**ONE_THREAD, **os.environ, "PYTHONUNBUFFERED": "1"}
         self.current: dict[tuple[str, int], subprocess.Popen] = {}
         self.started: list[tuple[str, int, subprocess.Popen]] = []
         self.threads: list[threading.Thread] = []
