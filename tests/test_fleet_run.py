@@ -157,7 +157,7 @@ def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     assert 0 < s["clock_sync"]["offset_error_max"] < 0.2 * 0.1
 
 
-KILL_T, RESTART_T, STALL_T, STALL_S, RUN_S = 2.0, 4.0, 5.0, 2.0, 6.0  # the stall outlasts the 1.5 s timeout
+KILL_T, RESTART_T, STALL_T, STALL_S, RUN_S = 1.5, 3.0, 3.5, 2.0, 4.5  # the stall outlasts the 1.5 s timeout
 FAULTS = f"""
 [[faults]]
 t = {KILL_T}
@@ -173,7 +173,7 @@ seconds = {STALL_S}
 
 
 def test_scheduled_kill_restart_and_supervisor_stall(tmp_path, triangle):
-    """Agent 3 is SIGKILLed at 2 s and started again at 4 s; the supervisor stalls at 5 s for longer
+    """Agent 3 is SIGKILLed at 1.5 s and started again at 3 s; the supervisor stalls at 3.5 s for longer
     than the agents' timeout. The fleet stays apart, the summary records it all."""
     scenario = scenario_variant(tmp_path, str(triangle), "[uncertainty]", FAULTS + "\n[uncertainty]")
     scenario = scenario_variant(tmp_path, str(scenario), 'codec = "nnlm:8"',

@@ -63,8 +63,9 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     address, workers = dask_cluster
     triangle = "scenarios/triangle.toml"
     params = [parse_param("network.delay.high=0.3,4.0")]
-    here = sweep(triangle, params, [1], tmp_path / "here", jobs=2, duration=2.0)
-    there = sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=2.0, scheduler=address)
+    # 1 s: ten plans an agent, what two runs need to tell their delays apart and a lockstep run to match
+    here = sweep(triangle, params, [1], tmp_path / "here", jobs=2, duration=1.0)
+    there = sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=1.0, scheduler=address)
     assert [r["status"] for r in there] == ["ok", "ok"]
     wall = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
     assert wall(there) == wall(here)  # lockstep: the same seed gives the same run wherever it runs
@@ -79,7 +80,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     assert (tmp_path / "there" / "table.csv").read_text().count("\n") == 3
     # resumed, nothing runs again: no task reaches the cluster
     stamps = {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
-    assert sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=2.0, scheduler=address) == there
+    assert sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=1.0, scheduler=address) == there
     assert stamps == {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
 
 
