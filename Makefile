@@ -26,7 +26,7 @@ bench: $(STAMP)
 	.venv/bin/dnmpc bench bus --json > benchmarks/results/bus.json
 	.venv/bin/dnmpc bench solver --json > benchmarks/results/solver.json
 	.venv/bin/dnmpc bench agent --json > benchmarks/results/agent.json
-	.venv/bin/dnmpc bench fleet --agents 3,5,10,20,50 --duration 20 --codec cheb:8 --json > benchmarks/results/fleet.json
+	.venv/bin/dnmpc bench fleet --agents 3,5,10,20,50 --duration 20 --json > benchmarks/results/fleet.json
 	.venv/bin/dnmpc bench transitions --agents 4,8,16 --trials 20 --jobs 2 --json > benchmarks/results/transitions.json
 	.venv/bin/dnmpc bench view --json > benchmarks/results/view.json
 	.venv/bin/dnmpc design scenarios/oscillator.toml --json > benchmarks/results/design_oscillator.json

@@ -6,7 +6,7 @@ the others instead of swerving. And no plan can swerve late: beyond the
 control horizon the terminal law [3.14] drives the plan back onto the goal,
 so where the goal trajectory runs into a neighbour's plan the OCP's only
 escapes from the conflict at the horizon's end are a violated turn-rate bound
-or a dash (decisions D-T3 measured both). The rule therefore moves the goal
+or a dash (decisions D51 measured both). The rule therefore moves the goal
 itself, the same way for everyone, as the rules of the road do: the goal
 trajectory moves to the right of its heading by the least multiple of a
 quarter ``unit`` that keeps it ``clearance`` away from every active
@@ -14,7 +14,7 @@ neighbour's plan at every step: up to RANGE units when one neighbour's plan
 comes within ``clearance`` of the goal, CROWD_RANGE units when two or more
 do (main's roundabout, whose spacing the separation penalty keeps: larger
 offsets in a crowd sent eight swapping AUVs dashing through the centre and
-circling their goals, decisions D-T3), CROWD_RANGE units where none clears.
+circling their goals, decisions D51), CROWD_RANGE units where none clears.
 Head-on pairs then pass left to left, a crossing vehicle passes behind one
 coming from its right, N-way crossings turn into a roundabout. The offset
 relaxes back at RELAX (m/s) once the way is clear, so the goal does not jump
@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 RANGE = 3.0  # the largest offset, in units, against one neighbour
-CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D-T3)
+CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D51)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
 
 

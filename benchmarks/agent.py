@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-SHIPPED = "nnlm:8"  # the scenarios' codec (docs/decisions.md D-A2)
+SHIPPED = "nnlm:8"  # the scenarios' codec (docs/decisions.md D54)
 CODECS = (SHIPPED, "cheb:8", "nn:8")
 DURATION_S = 3.0
 

@@ -80,7 +80,7 @@ def transcribe(pb: OcpProblem) -> Nlp:
         cost = J * (1 + phi) + pb.potential_scale * phi  # [5.27] with the cost floor J0 (decisions D6)
     else:
         cost = J + pb.potential_scale * phi  # [5.95]
-    if pb.collision is not None:  # the pairwise separation beside the potential (decisions D-T1)
+    if pb.collision is not None:  # the pairwise separation beside the potential (decisions D49)
         cost = cost + pb.collision.separation_weight * separation
     cost = cost + pb.slack_penalty * ca.sum1(sym.slack)  # exact L1 penalty of the soft constraints
     h = _hard_rows(pb, xs, zs, sym.goal)
@@ -137,7 +137,7 @@ def _rollout(pb: OcpProblem, sym: _Symbols, law: ca.Function):
 
 
 def _potential(pb: OcpProblem, sym: _Symbols, zs: list) -> tuple[ca.SX, ca.SX]:
-    """The smooth potential Phi [5.26] and the separation penalty (D-T1) over the active neighbours."""
+    """The smooth potential Phi [5.26] and the separation penalty (D49) over the active neighbours."""
     phi = separation = 0
     if pb.collision is not None and pb.n_neighbours:
         pos = list(pb.model.position)

@@ -25,7 +25,7 @@ class PotentialMode(StrEnum):
 # the hard problem's multipliers: IPOPT measured at most 87 on the crossing AUVs (decisions D29).
 SLACK_PENALTY = 1e4
 # The separation penalty's price (cost per metre inside the margin, per step and neighbour) and its
-# margin beyond R_min (m) for the neighbours' replanning between their plans (decisions D-T1).
+# margin beyond R_min (m) for the neighbours' replanning between their plans (decisions D49).
 SEPARATION_WEIGHT = 1e3
 SEPARATION_MARGIN = 1.0
 
@@ -69,7 +69,7 @@ class CollisionSpec:
     mode: PotentialMode = PotentialMode.multiplicative
     scale: float | None = None  # J0 of decisions D6; None: OcpProblem.potential_scale's default
     # The separation penalty beside the potential (collision_potential.separation_penalty, decisions
-    # D-T1): price per metre and step inside r_min + separation_margin of a neighbour's plan; 0: off.
+    # D49): price per metre and step inside r_min + separation_margin of a neighbour's plan; 0: off.
     separation_weight: float = SEPARATION_WEIGHT
     separation_margin: float = SEPARATION_MARGIN
 

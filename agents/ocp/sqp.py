@@ -21,7 +21,7 @@ it improved on the start by descent (docs/decisions.md D30). So is any
 feasible iterate after at least one Armijo step: its merit is below the
 start's, the shifted plan the controller would fall back to, and a feasible
 plan that improves on the shifted one is what suboptimal MPC needs
-(Scokaert, Mayne & Rawlings 1999; decisions D-T2).
+(Scokaert, Mayne & Rawlings 1999; decisions D50).
 """
 
 from __future__ import annotations
@@ -138,7 +138,7 @@ class DenseSqp:
         qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
                       {"printLevel": "none", "error_on_fail": False})
         # The QP through the buffer API as well: its dict call converted seven arrays to DM and
-        # back, 0.46 ms of CPU per QP against 0.15 (decisions D-A1).
+        # back, 0.46 ms of CPU per QP against 0.15 (decisions D53).
         self._qp_call = _Compiled(qp)
         self._qp_zeros = [np.zeros(qp.nnz_in(i)) for i in range(7, qp.n_in())]  # x0, lam_x0, lam_a0, q, p
 

@@ -73,7 +73,7 @@ def test_separation_penalty_closed_form():
 def test_potential_is_weak_where_the_separation_penalty_is_not():
     """A plan that meets the neighbour at one step of 21 and is 20 m off at the others: the
     potential, R_min over a near-uniform mean distance, stays about 0.26; the separation
-    penalty pays the full 6 m of that one step (decisions D-T1)."""
+    penalty pays the full 6 m of that one step (decisions D49)."""
     spec = CollisionSpec(r_min=5.0)
     p_i = np.zeros((21, 2))
     p_j = np.tile([20.0, 0.0], (21, 1))

@@ -174,7 +174,7 @@ def test_fallback_chain_when_the_solver_fails():
 def test_sqp_accepts_a_feasible_descent_it_could_not_finish():
     """Rosenbrock's valley from (-1.2, 1) with w_1 <= 0.5: two iterations do not reach the optimum.
     After an Armijo step the iterate is feasible and below the start's cost, a plan better than the
-    shifted one a fallback would follow, so it is accepted (decisions D-T2); with no step taken
+    shifted one a fallback would follow, so it is accepted (decisions D50); with no step taken
     it is not."""
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
     f = (1 - w[0]) ** 2 + 100 * (w[1] - w[0] ** 2) ** 2
