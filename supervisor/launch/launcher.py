@@ -34,7 +34,7 @@ STOP_GRACE_S = 2.0  # every process handles SIGINT within this
 AGENTS_STOP_S = 10.0  # after the supervisor's stop message, for the agents to exit by themselves
 # One BLAS thread per process unless the user says otherwise: a run has more processes than cores, and
 # numpy's eigh of an agent's 36x36 Hessian cost 8 ms of CPU on 2 threads against 0.22 ms on one under
-# load; the matrices are far too small for threads to pay.
+# load; the matrices are far too small for threads to pay (decisions D56).
 ONE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
