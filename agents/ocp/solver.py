@@ -135,8 +135,10 @@ class OcpSolver:
         t0 = time.perf_counter()
         if self.kind is SolverKind.sqp:
             res = self._solver.solve(w0, p, self._lbx, self._ubx, lbg, ubg)
-            solve_ms = 1e3 * (time.perf_counter() - t0)
             w, ok, status, iters = res.w, res.success, res.status, res.iterations
+            if not ok:
+                w, ok, status = self._repaired(sp, p, w, w0, status)
+            solve_ms = 1e3 * (time.perf_counter() - t0)
         else:
             res = self._solver(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg)
             solve_ms = 1e3 * (time.perf_counter() - t0)
@@ -144,6 +146,22 @@ class OcpSolver:
             ok, status, iters = bool(stats["success"]), str(stats["return_status"]), int(stats["iter_count"])
             w = np.asarray(res["x"]).ravel()
         return self._solution(w, p, lbg, ubg, ok, status, iters, solve_ms)
+
+    def _repaired(self, sp: StepParams, p: np.ndarray, w: np.ndarray, w0: np.ndarray, status: str):
+        """A failed SQP's last iterate with its slacks raised to its rows' violation (decisions D57).
+
+        Only the softened rows can be violated there (the inputs are clipped to U): the soft OCP is
+        feasible at every U, so the iterate's inputs with covering slacks are a plan of the problem.
+        It is taken when it costs less than the warm start (the shifted plan a fallback would fly)."""
+        nu = self.problem.Nc * self.problem.model.m
+        U = np.clip(w[:nu], self._lbx[:nu], self._ubx[:nu])
+        if not np.all(np.isfinite(U)):
+            return w, False, status
+        repaired = np.concatenate([U, self.slacks(sp, U, p)])
+        cost, start = (float(np.asarray(self._trajectory(v, p)[5]).item()) for v in (repaired, w0))
+        if np.isfinite(cost) and cost < start:
+            return repaired, True, f"{status}; slacks raised to the iterate's violation"
+        return w, False, status
 
     def evaluate(self, sp: StepParams, U: np.ndarray) -> Solution:
         """The plan, cost and slacks of given decisions (no optimisation)."""

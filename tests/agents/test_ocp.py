@@ -145,6 +145,30 @@ def test_soft_constraints_give_the_least_excess_from_an_infeasible_state():
     assert inside.success and inside.slack == 0.0 and np.max(inside.states[:, 0]) <= 1.0 + 1e-9
 
 
+def test_a_failed_iterate_with_raised_slacks_is_a_plan_when_it_beats_the_warm_start():
+    """x+ = x + u, |u| <= 1, x <= 1 from x = 5: the iterate U = -1 with zero slacks violates the
+    softened box rows; raised to its violation (x_k - 1, the exact excess: 3, 2, 1 while u = -1)
+    it is feasible and costs less than the warm start U = 0, so it is taken; U = 0 against the
+    better start is not."""
+    mdl = linear_model(np.eye(1), np.eye(1), x_bound=1.0, u_bound=1.0)
+    pb = OcpProblem(model=mdl, Np=5, Nc=3, Q=np.eye(1), R=np.eye(1), K=[[-0.5]])
+    solver = OcpSolver(pb)
+    sp = StepParams(x0=np.array([5.0]), goal=np.zeros((6, 1)))
+    p = solver.pack(sp)
+    lbg, ubg = solver.bounds(sp)
+    zero, down = np.zeros(3), -np.ones(3)
+    start = np.concatenate([zero, solver.slacks(sp, zero, p)])
+    w, ok, status = solver._repaired(sp, p, np.concatenate([down, np.zeros(solver._n_slack)]), start, "failed")
+    assert ok and "slacks raised" in status
+    sol = solver._solution(w, p, lbg, ubg, ok, status, 0, 0.0)
+    assert sol.success and sol.max_violation <= 1e-9
+    np.testing.assert_allclose(w[3:6], [3.0, 2.0, 1.0], atol=1e-12)  # x_1..x_3 = 4, 3, 2 against x <= 1
+    assert sol.cost < solver.evaluate(sp, zero.reshape(3, 1)).cost
+    better = np.concatenate([down, solver.slacks(sp, down, p)])
+    _, ok_worse, _ = solver._repaired(sp, p, start, better, "failed")
+    assert not ok_worse
+
+
 def test_fallback_chain_when_the_solver_fails():
     """A solver allowed no iteration always fails: the shifted plan for as long as it has
     decisions left (Nc - 1 steps), the terminal law inside X_f, a safe stop outside it."""
