@@ -21,7 +21,7 @@ from bus.session import free_endpoint
 from supervisor.view.fleet_state import FleetState, ViewConfig
 from tests.helpers import open_page
 
-TRIANGLE = "scenarios/triangle.toml"  # on nnlm:8 (lean): the codec is not what the view shows
+TRIANGLE = "scenarios/triangle.toml"  # shipped on nnlm:8: no torch import, and the codec is not what the view shows
 
 RUN_TIMEOUT_S = 300
 START_TIMEOUT_MS = 120_000  # agents' start-up (CasADi, torch) on a loaded machine
