@@ -31,3 +31,17 @@ def test_start_forgets_what_came_before():
     cpu.start()
     s = cpu.seconds()
     assert "solve" not in s and s["other"] < 5e-3
+
+
+def test_a_child_of_a_large_parent_reports_its_own_peak_memory():
+    """ru_maxrss survives exec (a child of a 200 MB parent said 200 MB); VmHWM is the child's own."""
+    import subprocess
+    import sys
+
+    ballast = bytearray(200 * 1024 * 1024)
+    ballast[::4096] = b"\x01" * len(ballast[::4096])  # touched: resident
+    code = "import sys; from bus.phases import peak_rss_mb; sys.stdout.write(str(peak_rss_mb()))"
+    child = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+    del ballast
+    assert 5.0 < child < 100.0  # an interpreter with bus.phases imported, far from the parent's 200 MB
+
