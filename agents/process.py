@@ -142,7 +142,8 @@ class _Process:
         taken += [p for p in map(self._delivered, self.deliveries.drain()) if p is not None]  # wall: what came
         packet, control = a.answer(m, taken, now)
         if a.seq == 1:
-            events.emit(events.FirstSolve(id=cfg.id, age_s=process_age_s(), rss_mb=peak_rss_mb()))
+            events.emit(events.FirstSolve(id=cfg.id, age_s=process_age_s(), cpu_s=time.process_time(),
+                                         rss_mb=peak_rss_mb()))
         self.plan_pub.put(self.sealer.seal(self.keys.plan(cfg.id), packet))
         self._send_control(control)
 

@@ -17,10 +17,12 @@ class _Event(BaseModel):
 
 
 class FirstSolve(_Event):
-    """An agent's first control: seconds from its OS process start, and its peak memory then."""
+    """An agent's first control: seconds from its OS process start, the CPU seconds it spent until
+    then (load-independent: what N agents starting at once queue for), and its peak memory then."""
     event: Literal["first_solve"] = "first_solve"
     id: int
     age_s: float
+    cpu_s: float
     rss_mb: float
 
 

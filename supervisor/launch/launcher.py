@@ -1,7 +1,11 @@
 """`dnmpc up`: the supervisor and one OS process per agent (and with ``view``, the live view), compose-style.
 
-Children are started with subprocess (never fork after Zenoh or torch load).
-Each child's stderr is its log, prefixed line by line and never parsed; its
+The supervisor (and router, view) are started with subprocess; agents are
+forked from the fork server (supervisor/launch/forkserver.py), which has
+imported their code but opened no Zenoh session and runs one thread; an
+agent whose command has a prefix (a network namespace) is started with
+subprocess too, as is every agent when the server cannot start. Each
+child's stderr is its log, prefixed line by line and never parsed; its
 stdout is its control channel, typed events (bus/events.py) that the
 launcher acts on: progress, scheduled kills and restarts, safe stops, the
 summary written. An agent's exit 0 (after the supervisor's stop message) is
@@ -25,6 +29,7 @@ from pathlib import Path
 from bus import events
 from bus.run_key import write_key_file
 from bus.session import free_endpoint
+from supervisor.launch.forkserver import ForkServer
 from supervisor.launch.progress import ProgressBar
 from supervisor.reports.event_table import write_event_table
 from supervisor.reports.report import write_report
@@ -36,6 +41,7 @@ AGENTS_STOP_S = 10.0  # after the supervisor's stop message, for the agents to e
 # numpy's eigh of an agent's 36x36 Hessian cost 8 ms of CPU on 2 threads against 0.22 ms on one under
 # load; the matrices are far too small for threads to pay (decisions D56).
 ONE_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+CLI = [sys.executable, "-m", "supervisor.cli"]
 
 
 class _Fleet:
@@ -54,13 +60,17 @@ class _Fleet:
         self.safe_stops: list[dict] = []  # agents that said the supervisor fell silent
         self.supervisor_killed = False  # scheduled: the supervisor said it kills itself
         self.measured: dict[int, dict] = {}  # pid -> an agent's first solve time and peak memory, as it said
+        self.forks: ForkServer | None | bool = None  # started with the first agent; False: it could not
         for key in roles:
             self.start(key)
 
     def start(self, key: tuple[str, int]) -> subprocess.Popen:
         role, i = key
-        p = subprocess.Popen(self.roles[key], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             env=self.env)
+        cmd = self.roles[key]
+        if role == "agent" and cmd[:len(CLI)] == CLI and self._fork_server():
+            p = self.forks.spawn(cmd[len(CLI):])
+        else:
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=self.env)
         prefix = f"[agent {i}]" if role == "agent" else f"[{role}]"
         for target in (self._pump_events, self._pump_log):
             t = threading.Thread(target=target, args=(p, prefix), daemon=True)
@@ -69,6 +79,15 @@ class _Fleet:
         self.current[key] = p
         self.started.append((role, i, p))
         return p
+
+    def _fork_server(self) -> bool:
+        if self.forks is None:
+            try:
+                self.forks = ForkServer(self.env)
+            except RuntimeError as exc:
+                sys.stderr.write(f"dnmpc up: {exc}; agents start by exec\n")
+                self.forks = False
+        return bool(self.forks)
 
     def _pump_log(self, proc: subprocess.Popen, prefix: str) -> None:
         for line in proc.stderr:
@@ -98,7 +117,7 @@ class _Fleet:
             elif isinstance(e, events.SupervisorKill):
                 self.supervisor_killed = True
             elif isinstance(e, events.FirstSolve):
-                self.measured.setdefault(pid, {})["first_solve_s"] = e.age_s
+                self.measured.setdefault(pid, {}).update(first_solve_s=e.age_s, first_solve_cpu_s=e.cpu_s)
             elif isinstance(e, events.Done):
                 self.measured.setdefault(pid, {}).update(peak_rss_mb=e.rss_mb, cpu_s=e.cpu_s)
 
@@ -149,6 +168,8 @@ class _Fleet:
                                  "killed\n")
                 p.kill()
                 p.wait()
+        if self.forks:
+            self.forks.close()
         for t in self.threads:
             t.join(timeout=2)
         self.handle()
@@ -180,19 +201,18 @@ def _commands(scenario_path: str, agent_ids: list[int], run: str, seed: int, dur
     how the supervisor, the agents and the view get the run's key (never the key itself)."""
     sys.stderr.write(f"dnmpc up: run {run} on {place.endpoint}\n")  # what `dnmpc view --connect` needs
     sys.stderr.flush()
-    cli = [sys.executable, "-m", "supervisor.cli"]
-    roles = {("router", 0): [*cli, "cluster", "router", "--listen", place.endpoint, *place.router_options]
+    roles = {("router", 0): [*CLI, "cluster", "router", "--listen", place.endpoint, *place.router_options]
              } if place.router else {}
     tls = ["--tls-dir", place.tls_dir] if place.tls_dir else []
     roles[("supervisor", 0)] = [
-        *cli, "supervisor", scenario_path, "--connect" if place.router else "--listen", place.endpoint, "--run", run,
+        *CLI, "supervisor", scenario_path, "--connect" if place.router else "--listen", place.endpoint, "--run", run,
         "--out", str(out), "--seed", str(seed), "--clock", clock, "--rtf", str(rtf),
         *(["--duration", str(duration)] if duration is not None else []), *place.supervisor_options, *tls, *auth]
-    roles |= {("agent", i): [*cli, "agent", scenario_path, "--id", str(i), "--connect", place.endpoint, "--run", run,
+    roles |= {("agent", i): [*CLI, "agent", scenario_path, "--id", str(i), "--connect", place.endpoint, "--run", run,
                              *tls, *auth] for i in agent_ids}
     cmds = {k: [*place.prefix.get(k, ()), *cmd, *place.options] for k, cmd in roles.items()}
     if view is not None:  # a client like any other; its fault requests sealed with the run's key
-        cmds[("view", 0)] = [*place.prefix.get(("view", 0), ()), *cli, "view", "--connect", place.endpoint,
+        cmds[("view", 0)] = [*place.prefix.get(("view", 0), ()), *CLI, "view", "--connect", place.endpoint,
                              "--run", run, "--port", str(view), "--scenario", scenario_path, *auth]
     return cmds
 

@@ -78,6 +78,7 @@ class Process(_Part):
     pid: int
     exit_code: int | None = None  # None: still running when the summary was written
     first_solve_s: float | None = None  # an agent's, from its OS start, as it reported it
+    first_solve_cpu_s: float | None = None  # the CPU seconds it spent from its OS start to its first solve
     peak_rss_mb: float | None = None
     cpu_s: dict[str, float] | None = None  # CPU seconds of its run by phase, as it reported (bus/phases.py)
 

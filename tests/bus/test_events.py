@@ -10,7 +10,7 @@ import pytest
 from bus import events
 
 EXAMPLES = [
-    events.FirstSolve(id=1, age_s=0.85, rss_mb=106.0),
+    events.FirstSolve(id=1, age_s=0.85, cpu_s=0.12, rss_mb=106.0),
     events.SafeStop(id=3, t=2.0, supervisor_gone=True),
     events.Done(id=1, counts={"received": 194}, rss_mb=120.5),
     events.Progress(t=12.5, total=60.0, rtf=4.25, min_separation=None, lost=3, packets=300),

@@ -1,0 +1,79 @@
+"""The fork server (supervisor/launch/forkserver.py): agents forked from a pre-imported parent, each its
+own OS process with its own pid, pipes and exit code."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from supervisor.launch.forkserver import ForkServer
+from supervisor.launch.launcher import ONE_THREAD
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture
+def server():
+    s = ForkServer({**os.environ, **ONE_THREAD, "PYTHONUNBUFFERED": "1"})
+    yield s
+    s.close()
+
+
+def parent_of(pid: int) -> int:
+    return int(next(line.split()[1] for line in open(f"/proc/{pid}/status") if line.startswith("PPid:")))
+
+
+def test_each_child_has_its_own_pid_pipes_and_exit_code(server, endpoint):
+    usage = server.spawn(["agent", "scenarios/triangle.toml"])  # no --id: a usage error, exit 2
+    missing = server.spawn(["agent", "/no/such.toml", "--id", "1", "--insecure"])  # exit 1, said on stderr
+    # Nobody listens at its endpoint: it waits there until killed.
+    waiting = server.spawn(["agent", "scenarios/triangle.toml", "--id", "1", "--insecure", "--connect", endpoint])
+    pids = {usage.pid, missing.pid, waiting.pid}
+    assert len(pids) == 3 and server.proc.pid not in pids and os.getpid() not in pids
+    assert usage.wait(timeout=30) == 2 and "Missing option '--id'" in usage.stderr.read()
+    assert missing.wait(timeout=30) == 1
+    assert missing.stderr.read().splitlines()[-1] == "dnmpc: error: /no/such.toml: no such scenario file"
+    assert parent_of(waiting.pid) == server.proc.pid and waiting.poll() is None
+    with pytest.raises(subprocess.TimeoutExpired):
+        waiting.wait(timeout=0.2)
+    waiting.send_signal(signal.SIGKILL)
+    assert waiting.wait(timeout=30) == -signal.SIGKILL
+
+
+def test_a_server_with_a_blas_thread_pool_refuses_to_fork():
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("OpenBLAS starts no pool on one core")
+    with pytest.raises(RuntimeError, match="fork server: 2 threads after its imports"):
+        ForkServer({**os.environ, "OPENBLAS_NUM_THREADS": "2"})
+
+
+def import_cpu_s() -> float:
+    """CPU seconds an exec'd agent spends on its imports alone, measured here."""
+    code = ("import time; import supervisor.cli, agents.process, supervisor.scenario.fleet_config; "
+            "print(time.process_time())")
+    return float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                                env={**os.environ, **ONE_THREAD}).stdout)
+
+
+def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(tmp_path):
+    start = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--duration",
+                        "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    said = {int(i): int(p) for i, p in re.findall(r"\[agent (\d)\] agent \d ready \(pid (\d+)\)", r.stderr)}
+    s = json.loads((tmp_path / "summary.json").read_text())
+    agents = {p["id"]: p for p in s["processes"] if p["role"] == "agent"}
+    assert {i: p["pid"] for i, p in agents.items()} == said and len(set(said.values())) == 3
+    assert all(p["exit_code"] == 0 for p in agents.values()) and s["complete"] is True
+    imports = import_cpu_s()
+    # Forked after the server's imports: each agent's CPU to its first solve is less than them alone.
+    assert all(p["first_solve_cpu_s"] < imports for p in agents.values()), (imports, agents)
+    assert all(0 < p["first_solve_s"] < time.monotonic() - start for p in agents.values())
+    assert "agents start by exec" not in r.stderr
