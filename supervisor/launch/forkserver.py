@@ -125,16 +125,19 @@ def serve(fd: int) -> int:
 class Forked:
     """A forked agent as the launcher sees it: what it uses of subprocess.Popen."""
 
-    def __init__(self, pid: int, stdout, stderr, done: threading.Condition):
-        self.pid, self.stdout, self.stderr, self.returncode = pid, stdout, stderr, None
-        self._done = done
+    def __init__(self, pid: int, stdout, stderr, server: ForkServer):
+        self.pid, self.stdout, self.stderr, self._server = pid, stdout, stderr, server
+
+    @property
+    def returncode(self) -> int | None:
+        return self._server.codes.get(self.pid)
 
     def poll(self) -> int | None:
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
-        with self._done:
-            if not self._done.wait_for(lambda: self.returncode is not None, timeout):
+        with self._server.done:
+            if not self._server.done.wait_for(lambda: self.returncode is not None, timeout):
                 raise subprocess.TimeoutExpired(f"agent pid {self.pid}", timeout)
         return self.returncode
 
@@ -159,9 +162,11 @@ class ForkServer:
             self.sock.close()
             self.proc.wait()
             raise RuntimeError(hello.get("error", f"fork server: unexpected {hello}"))
-        self.children: dict[int, Forked] = {}
+        # Under ``done``: every child's pid in spawn order, and its exit code once reaped (it may be
+        # told before spawn() has returned the child).
         self.done = threading.Condition()
         self.spawned: list[int] = []
+        self.codes: dict[int, int] = {}
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
         self.lock = threading.Lock()  # one spawn at a time: its pid answer is the next "pid" message
@@ -171,37 +176,36 @@ class ForkServer:
         return json.loads(data) if data else {"error": "fork server: exited before answering"}
 
     def _read(self) -> None:
-        """Exit codes to their children; pid answers to spawn()."""
-        while (m := self._receive()) and "error" not in m:
+        """Pid answers to spawn(), exit codes to the children."""
+        while "error" not in (m := self._receive()):
             with self.done:
                 if "pid" in m:
                     self.spawned.append(m["pid"])
-                elif m["exit"] in self.children:
-                    self.children[m["exit"]].returncode = m["code"]
+                else:
+                    self.codes[m["exit"]] = m["code"]
                 self.done.notify_all()
         with self.done:  # the server is gone: nobody can reap what is left, said once per child
-            for c in self.children.values():
-                if c.returncode is None:
-                    sys.stderr.write(f"dnmpc up: fork server lost; agent pid {c.pid}'s exit code unknown\n")
-                    c.returncode = 1
+            for pid in self.spawned:
+                if pid not in self.codes:
+                    sys.stderr.write(f"dnmpc up: fork server lost; agent pid {pid}'s exit code unknown\n")
+                    self.codes[pid] = 1
             self.done.notify_all()
 
     def spawn(self, argv: list[str]) -> Forked:
         """A child running `dnmpc` with ``argv`` (e.g. ["agent", scenario, "--id", "1", ...])."""
         with self.lock:
+            with self.done:
+                n = len(self.spawned)  # before asking: the answer may come before we wait for it
             out_r, out_w = os.pipe()
             err_r, err_w = os.pipe()
             socket.send_fds(self.sock, [json.dumps({"argv": argv}).encode()], [out_w, err_w])
             os.close(out_w)
             os.close(err_w)
             with self.done:
-                n = len(self.spawned)
                 self.done.wait_for(lambda: len(self.spawned) > n or not self.reader.is_alive())
                 if len(self.spawned) == n:
                     raise RuntimeError("fork server: exited while starting an agent")
-                child = Forked(self.spawned[-1], open(out_r), open(err_r), self.done)
-                self.children[child.pid] = child
-            return child
+                return Forked(self.spawned[n], open(out_r), open(err_r), self)
 
     def close(self) -> None:
         """No more agents: the server exits once its children have (the launcher waited for them)."""

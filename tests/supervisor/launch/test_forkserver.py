@@ -77,3 +77,10 @@ def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(tmp_path):
     assert all(p["first_solve_cpu_s"] < imports for p in agents.values()), (imports, agents)
     assert all(0 < p["first_solve_s"] < time.monotonic() - start for p in agents.values())
     assert "agents start by exec" not in r.stderr
+
+
+def test_spawns_in_a_row_each_get_their_own_child_even_when_it_exits_at_once(server):
+    """A child's pid answer or exit may come before spawn() waits for it: none is lost."""
+    children = [server.spawn(["agent", "scenarios/triangle.toml"]) for _ in range(20)]  # usage errors
+    assert len({c.pid for c in children}) == 20
+    assert [c.wait(timeout=60) for c in children] == [2] * 20
