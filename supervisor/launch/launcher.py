@@ -31,7 +31,7 @@ from bus.run_key import write_key_file
 from bus.session import free_endpoint
 from supervisor.launch.forkserver import ForkServer
 from supervisor.launch.progress import ProgressBar
-from supervisor.reports.event_table import write_event_table
+from supervisor.reports.event_table import fresh_event_table
 from supervisor.reports.report import write_report
 from supervisor.reports.summary import finish_summary
 
@@ -277,7 +277,7 @@ def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration
         code = 1
     finish_summary(out, name, seed, clock, fleet.processes(), fleet.actions, fleet.safe_stops)
     if (out / "events.jsonl").exists():  # the table and figures even of a failed run: the log holds what happened
-        write_event_table(out)
+        fresh_event_table(out)
         try:
             write_report(out)
         except ValueError as exc:

@@ -82,10 +82,17 @@ def write_event_table(run_dir: Path) -> Path:
     return path
 
 
-def read_event_table(run_dir: Path) -> pa.Table:
-    """The run's event table; built first when missing or older than the JSON lines."""
+def fresh_event_table(run_dir: Path) -> Path:
+    """events.parquet of a run directory, built only when missing or older than the JSON lines: after
+    `dnmpc up`, the supervisor's table unless it died first (building it again cost 0.6 s of CPU
+    for 30 s of the V)."""
     run_dir = Path(run_dir)
     path, log = run_dir / FILE, run_dir / "events.jsonl"
     if not path.exists() or (log.exists() and log.stat().st_mtime > path.stat().st_mtime):
         write_event_table(run_dir)
-    return pq.read_table(path, schema=SCHEMA)
+    return path
+
+
+def read_event_table(run_dir: Path) -> pa.Table:
+    """The run's event table; built first when missing or older than the JSON lines."""
+    return pq.read_table(fresh_event_table(run_dir), schema=SCHEMA)
