@@ -74,9 +74,10 @@ class Codec(ABC):
         for dt, count in self.layout(np_, n):
             part = np.frombuffer(payload, dtype=dt, count=count, offset=offset)
             offset += part.nbytes
-            if not np.all(np.isfinite(part)):
-                raise CodecError(f"{self.spec}: payload holds non-finite numbers")
-            parts.append(part.astype(np.float64))
+            parts.append(part.astype(np.float64))  # an inf or NaN stays one
+        # One check of every number: per segment it cost about half of a decode (a packet per neighbour).
+        if not np.isfinite(np.concatenate(parts)).all():
+            raise CodecError(f"{self.spec}: payload holds non-finite numbers")
         return parts
 
     def decode(self, payload: bytes, times: np.ndarray, n: int) -> Trajectory:

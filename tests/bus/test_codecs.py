@@ -178,3 +178,14 @@ def test_guard_sends_within_xi_n_and_counts_escalations(xi_N):
         assert guard.escalations == {"raw64": 3}  # only the exact rung meets a zero bound
     assert [c.spec for c in ladder("nn:8")] == ["nn:8", "f16", "raw32", "raw64"]
     assert [c.spec for c in ladder("f16")] == ["f16", "raw32", "raw64"]
+
+
+@pytest.mark.parametrize("segment", [0, 3])  # the first and the last of nnlm's four
+def test_a_non_finite_number_in_any_segment_is_refused(segment):
+    c = codec_from_spec("nnlm:4")
+    t = np.linspace(0.0, 2.0, 11)
+    payload = bytearray(c.encode(t, np.stack([t, t**2], axis=1)))
+    offset = sum(np.dtype(dt).itemsize * count for dt, count in c.layout(11, 2)[:segment])
+    payload[offset:offset + 4] = np.float32(np.inf).tobytes()
+    with pytest.raises(CodecError, match="non-finite"):
+        c.decode(bytes(payload), t, 2)
