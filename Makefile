@@ -2,6 +2,10 @@
 # with the pinned dependencies when it is missing or out of date.
 PY := .venv/bin/python
 STAMP := .venv/.installed
+# Bytecode is cached (in the ignored __pycache__/): the suite starts many Python processes
+# and collects the tests three times, and with PYTHONDONTWRITEBYTECODE set each would compile the
+# project's modules and pytest rewrite the test modules again.
+unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test lint bench clean
 

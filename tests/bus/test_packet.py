@@ -30,7 +30,8 @@ from tests.helpers import corrupt
 VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
 
 
-def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
+def make_packet(spec="nnlm:8", np_=40, n=6, relay=True, goals=True) -> Packet:
+    # nnlm:8 where the codec is not under test: nn:8 would load torch and train at collection (GOOD)
     t = 10.0 + 0.1 * np.arange(np_)
     x = np.column_stack([np.sin(0.1 * t * (k + 1)) * (k + 1) for k in range(n)])
     codec = codec_from_spec(spec)
@@ -45,7 +46,7 @@ def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
     )
 
 
-@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", "nn:8"])
+@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", "nn:8", "nnlm:8"])
 def test_round_trip(spec):
     pkt = make_packet(spec)
     assert decode_packet(encode_packet(pkt)) == pkt
