@@ -38,11 +38,16 @@ def browser():
 
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
-    """A one-cell sweep of the triangle's first 3 s (nnlm:8), seed 1: `dnmpc up` in its own process."""
+    """tests/helpers.py SWEEP through the Python API, both cells at once: each `dnmpc up` in its own
+    process. Its directory and table."""
     import dnmpc
+    from supervisor.experiments.sweep import parse_param
+    from tests.helpers import SWEEP
 
+    scenario, param, seeds, duration = SWEEP
+    p = parse_param(param)
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
+    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2)
 
 
 @pytest.fixture(scope="session")

@@ -53,9 +53,9 @@ def test_run_gives_non_empty_frames_and_four_processes(triangle_run):
 
 @TRIANGLE_RUNS
 def test_same_summary_as_dnmpc_up_with_the_same_seed(triangle_run, triangle_sweep):
-    # a one-cell sweep runs `dnmpc up` (the CLI, in its own process) on the same scenario and seed
+    # the sweep's cell 0 is `dnmpc up` (the CLI, in its own process) on the same scenario and seed
     out, table = triangle_sweep
-    assert len(table) == 1 and table.loc[0, "status"] == "ok"
+    assert table.loc[0, "status"] == "ok" and table.loc[0, "network.delay.high"] == 0.6  # the shipped value
     cli = json.loads((out / "cell-0000" / "run" / "summary.json").read_text())
     api = triangle_run.summary
     assert set(cli) == set(api)

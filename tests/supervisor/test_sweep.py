@@ -8,11 +8,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
 from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
 from supervisor.experiments.sweep_figures import wilson
+from tests.helpers import SWEEP, TRIANGLE_RUNS
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -65,12 +67,16 @@ def test_unknown_field_is_one_line_naming_it(tmp_path):
 
 
 @pytest.mark.integration
-def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
+@TRIANGLE_RUNS
+def test_short_sweep_resumes_and_collects(triangle_sweep, monkeypatch):
     monkeypatch.chdir(ROOT)
-    out = tmp_path / "sweep"
-    triangle = "scenarios/triangle.toml"
-    params = [parse_param("network.delay.high=0.3,4.0")]  # all delivered; most packets beyond Delta_bar = 1.67
-    rows = sweep(triangle, params, [1], out, jobs=2, duration=3.0)
+    out, table = triangle_sweep  # run by the API: the same grid here resumes it
+    triangle, param, seeds, duration = SWEEP
+    params = [parse_param(param)]
+    stamps = {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
+    rows = sweep(triangle, params, seeds, out, jobs=2, duration=duration)
+    assert len(stamps) == 2 and stamps == {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
+    assert pd.DataFrame(rows).equals(table)  # resuming keeps finished cells: nothing ran again
     assert [r["status"] for r in rows] == ["ok", "ok"]
     by = {r["network.delay.high"]: r for r in rows}
     for value, r in by.items():
@@ -78,20 +84,16 @@ def test_short_sweep_runs_resumes_and_collects(tmp_path, monkeypatch):
         assert r["min_separation"] == summary["min_separation"] and r["packets.sent"] == summary["packets"]["sent"]
         ran = json.loads((out / f"cell-{r['cell']:04d}" / "scenario.json").read_text())
         assert ran["network"]["delay"]["high"] == value
-    assert by[0.3]["packets.lost_threshold"] == 0 and by[0.3]["delay_s.max"] <= 0.3
+    assert by[0.6]["packets.lost_threshold"] == 0 and by[0.6]["delay_s.max"] <= 0.6
     # U(0.1, 4): a packet is lost when its delay exceeds 1.67, with probability (4 - 1.67) / 3.9 = 0.60
     lost = by[4.0]["packets.lost_threshold"] / (by[4.0]["packets.lost_threshold"] + by[4.0]["packets.delivered"])
     assert 0.45 < lost < 0.75
     assert by[4.0]["min_separation"] >= 5.0
-    # resuming keeps finished cells: nothing is run again
-    stamps = {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
-    again = sweep(triangle, params, [1], out, jobs=2, duration=3.0)
-    assert again == rows and stamps == {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
     with open(out / "table.csv") as fh:
-        table = list(csv.DictReader(fh))
-    assert len(table) == 2 and {float(t["network.delay.high"]) for t in table} == {0.3, 4.0}
+        csv_rows = list(csv.DictReader(fh))
+    assert len(csv_rows) == 2 and {float(t["network.delay.high"]) for t in csv_rows} == {0.6, 4.0}
     assert pq.read_table(out / "table.parquet").num_rows == 2
     assert (out / "sweep.svg").stat().st_size > 10_000 and 'data-figure="sweep"' in (out / "index.html").read_text()
     # a different grid in the same directory is refused
     with pytest.raises(SweepError, match="different sweep"):
-        sweep(triangle, [parse_param("network.delay.high=1")], [1], out, jobs=1, duration=3.0)
+        sweep(triangle, [parse_param("network.delay.high=1")], seeds, out, jobs=1, duration=duration)

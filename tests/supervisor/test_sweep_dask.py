@@ -9,10 +9,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from supervisor.experiments.dask_cells import WORKER_FILE
 from supervisor.experiments.sweep import parse_param, sweep
+from tests.helpers import SWEEP, TRIANGLE_RUNS
 
 ROOT = Path(__file__).resolve().parents[2]
 DASK = Path(sys.executable).with_name("dask")
@@ -47,9 +49,10 @@ def dask_cluster(tmp_path):
             workers = set(client.scheduler_info()["workers"])
         yield address, workers
     finally:
+        # one at a time, workers first: a worker told to stop while its scheduler closes hung in its
+        # own close until the 10 s below ran out
         for p in reversed(procs):
             p.terminate()
-        for p in procs:
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
@@ -58,18 +61,19 @@ def dask_cluster(tmp_path):
 
 
 @pytest.mark.integration
-def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster):
+@TRIANGLE_RUNS
+def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster, triangle_sweep):
     monkeypatch.chdir(ROOT)
     address, workers = dask_cluster
-    triangle = "scenarios/triangle.toml"
-    params = [parse_param("network.delay.high=0.3,4.0")]
-    # 1 s: ten plans an agent, what two runs need to tell their delays apart and a lockstep run to match
-    here = sweep(triangle, params, [1], tmp_path / "here", jobs=2, duration=1.0)
-    there = sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=1.0, scheduler=address)
+    _, here = triangle_sweep  # the same grid, run here
+    triangle, param, seeds, duration = SWEEP
+    params = [parse_param(param)]
+    there = sweep(triangle, params, seeds, tmp_path / "there", jobs=1, duration=duration, scheduler=address)
     assert [r["status"] for r in there] == ["ok", "ok"]
-    wall = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
-    assert wall(there) == wall(here)  # lockstep: the same seed gives the same run wherever it runs
-    assert here[0]["packets.sent"] > 0 and here[0] != here[1]
+    # lockstep: the same seed gives the same run wherever it runs
+    assert pd.DataFrame(there).drop(columns="wall_time_s").equals(here.drop(columns="wall_time_s"))
+    lost = here["packets.lost_threshold"]
+    assert here.loc[0, "packets.sent"] > 0 and lost[0] == 0 < lost[1]  # two runs the delays tell apart
     cells = [tmp_path / "there" / f"cell-{r['cell']:04d}" for r in there]
     ran_on = {(c / WORKER_FILE).read_text().strip() for c in cells}
     assert ran_on and ran_on <= workers, (ran_on, workers)  # each cell ran in a worker process
@@ -80,7 +84,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     assert (tmp_path / "there" / "table.csv").read_text().count("\n") == 3
     # resumed, nothing runs again: no task reaches the cluster
     stamps = {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
-    assert sweep(triangle, params, [1], tmp_path / "there", jobs=1, duration=1.0, scheduler=address) == there
+    assert sweep(triangle, params, seeds, tmp_path / "there", jobs=1, duration=duration, scheduler=address) == there
     assert stamps == {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
 
 
