@@ -10,11 +10,26 @@ import pytest
 from bus.session import free_endpoint
 
 CHROMIUM = "/usr/bin/chromium"
+# Tests of the session's triangle run and sweep (below): under `--dist loadgroup` one worker runs them
+# all, so each fleet runs once, not once per worker.
+TRIANGLE_RUNS = pytest.mark.xdist_group("triangle")
 
 # The suite's solvers run in the CasADi VM (tests/agents/test_codegen.py sets its own mode): a
 # background compile per new problem shape would leave detached gcc processes, up to minutes of CPU
 # each, behind the tests that started them. Inherited by every process a test starts.
 os.environ.setdefault("DNMPC_CODEGEN", "off")
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks added here
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test of the session's triangle fleets joins their xdist group (each fleet runs once, on one
+    worker) and is an integration test. Integration tests go first: the long runs start early and
+    the short tests fill in behind them, rather than one long run ending the lane alone."""
+    for item in items:
+        if {"triangle_run", "triangle_sweep"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(TRIANGLE_RUNS)
+            item.add_marker(pytest.mark.integration)
+    items.sort(key=lambda item: item.get_closest_marker("integration") is None)
 
 
 @pytest.fixture

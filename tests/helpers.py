@@ -6,11 +6,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import pytest
-
-# Tests of the session's triangle run and sweep (tests/conftest.py): under `--dist loadgroup` one worker
-# runs them all, so each fleet runs once, not once per worker.
-TRIANGLE_RUNS = pytest.mark.xdist_group("triangle")
 # The session's sweep (tests/conftest.py triangle_sweep): the triangle's first 3 s, seed 1, under its own
 # delays U(0.1, 0.6) (cell 0: the shipped scenario as it is) and under U(0.1, 4.0), where most packets
 # outlast Delta_bar = 1.67 s. The sweep tests, the API's and the page's share its two runs.

@@ -1,7 +1,7 @@
 """Issue 11's outside attacker against a real lockstep run: a process with only zenoh and msgpack
 connects to the run's endpoint and forges, replays and floods (tests/attacker.py). Nothing it sends is
 applied: every process exits 0, the summary counts the refusals, and the plants fly exactly as in a
-clean run of the same seed."""
+clean run of the same seed (run in this process: tests/supervisor/test_inprocess.py shows it is `dnmpc up`'s)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,11 @@ import sys
 import threading
 from pathlib import Path
 
+import pytest
+
+from benchmarks.transitions import run_trial
 from supervisor.runtime.recorder import read_events
+from supervisor.scenario.files import read_document
 
 ATTACKER = Path(__file__).parent / "attacker.py"
 RUN_TIMEOUT_S = 300
@@ -34,9 +38,11 @@ def test_the_attacker_imports_only_zenoh_and_msgpack():
     assert names - set(sys.stdlib_module_names) == {"zenoh", "msgpack"}
 
 
+@pytest.mark.integration
 def test_outside_attacker_is_refused_and_changes_nothing(tmp_path):
-    clean = subprocess.run(up(tmp_path / "clean"), capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
-    assert clean.returncode == 0, clean.stderr[-3000:]
+    clean = tmp_path / "clean"  # the same lockstep run in this process, as `dnmpc up` runs it (test_inprocess)
+    clean.mkdir()
+    run_trial({**read_document(ARGS[0]), "duration": DURATION_S, "seed": 1}, clean)
 
     run = subprocess.Popen(up(tmp_path / "attacked"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []

@@ -11,7 +11,6 @@ import dnmpc
 from supervisor.experiments.sweep import SweepError
 from supervisor.runtime.recorder import read_events
 from supervisor.scenario.schema import ScenarioError
-from tests.helpers import TRIANGLE_RUNS
 
 # Fields that measure the machine, not the run: they differ between two runs of one seed.
 TIMING_FIELDS = ("wall_time_s", "solve_ms", "processes")
@@ -30,7 +29,6 @@ def test_scenario_with_sets_dotted_keys_and_validates():
         dnmpc.Scenario.load("scenarios/oscillator.toml")
 
 
-@TRIANGLE_RUNS
 def test_run_gives_non_empty_frames_and_four_processes(triangle_run):
     r = triangle_run
     procs = r.processes
@@ -51,7 +49,6 @@ def test_run_gives_non_empty_frames_and_four_processes(triangle_run):
     assert again.summary == r.summary and again.packets().equals(pk)
 
 
-@TRIANGLE_RUNS
 def test_same_summary_as_dnmpc_up_with_the_same_seed(triangle_run, triangle_sweep):
     # the sweep's cell 0 is `dnmpc up` (the CLI, in its own process) on the same scenario and seed
     out, table = triangle_sweep

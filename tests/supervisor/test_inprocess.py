@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from benchmarks.transitions import run_trial, scenario
 from supervisor.runtime.recorder import read_events
@@ -15,6 +16,7 @@ from supervisor.runtime.recorder import read_events
 DURATION_S = 8.0  # into the crossing: the agents' conflict (keep right) begins at about 6.5 s
 
 
+@pytest.mark.integration  # its reference is a real `dnmpc up`
 def test_in_process_run_reproduces_dnmpc_up_lockstep(tmp_path):
     doc = {**scenario("antipodal", 4, seed=3), "duration": DURATION_S}
     path = tmp_path / "antipodal4.json"

@@ -4,12 +4,11 @@ in a real headless chromium."""
 from __future__ import annotations
 
 from supervisor.reports.page import fault_timeline, fmt, verdicts
-from tests.helpers import TRIANGLE_RUNS, open_page
+from tests.helpers import open_page
 
 FIGURES = ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain")
 
 
-@TRIANGLE_RUNS
 def test_run_page_in_chromium(browser, triangle_run):
     s = triangle_run.summary
     page, errors = open_page(browser, (triangle_run.dir / "index.html").as_uri())
@@ -29,7 +28,6 @@ def test_run_page_in_chromium(browser, triangle_run):
     assert page.locator("svg.timeline").count() == 1
 
 
-@TRIANGLE_RUNS
 def test_sweep_page_in_chromium(browser, triangle_sweep):
     out, table = triangle_sweep
     page, errors = open_page(browser, (out / "index.html").as_uri())

@@ -14,7 +14,7 @@ import pytest
 
 from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
 from supervisor.experiments.sweep_figures import wilson
-from tests.helpers import SWEEP, TRIANGLE_RUNS
+from tests.helpers import SWEEP
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -67,7 +67,6 @@ def test_unknown_field_is_one_line_naming_it(tmp_path):
 
 
 @pytest.mark.integration
-@TRIANGLE_RUNS
 def test_short_sweep_resumes_and_collects(triangle_sweep, monkeypatch):
     monkeypatch.chdir(ROOT)
     out, table = triangle_sweep  # run by the API: the same grid here resumes it

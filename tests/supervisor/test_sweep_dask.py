@@ -14,7 +14,7 @@ import pytest
 
 from supervisor.experiments.dask_cells import WORKER_FILE
 from supervisor.experiments.sweep import parse_param, sweep
-from tests.helpers import SWEEP, TRIANGLE_RUNS
+from tests.helpers import SWEEP
 
 ROOT = Path(__file__).resolve().parents[2]
 DASK = Path(sys.executable).with_name("dask")
@@ -61,7 +61,6 @@ def dask_cluster(tmp_path):
 
 
 @pytest.mark.integration
-@TRIANGLE_RUNS
 def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster, triangle_sweep):
     monkeypatch.chdir(ROOT)
     address, workers = dask_cluster

@@ -49,6 +49,7 @@ def positions(page) -> dict[str, tuple[float, float]]:
         .map(g => [g.dataset.agent, [Number(g.dataset.x), Number(g.dataset.y)]]))""")
 
 
+@pytest.mark.integration
 def test_view_shows_the_fleet_moving_and_its_kill_button_kills(browser, tmp_path):
     port, out = free_port(), tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", str(TRIANGLE),
