@@ -10,11 +10,26 @@ import pytest
 from bus.session import free_endpoint
 
 CHROMIUM = "/usr/bin/chromium"
+# Tests of the session's triangle run and sweep (below): under `--dist loadgroup` one worker runs them
+# all, so each fleet runs once, not once per worker.
+TRIANGLE_RUNS = pytest.mark.xdist_group("triangle")
 
 # The suite's solvers run in the CasADi VM (tests/agents/test_codegen.py sets its own mode): a
 # background compile per new problem shape would leave detached gcc processes, up to minutes of CPU
 # each, behind the tests that started them. Inherited by every process a test starts.
 os.environ.setdefault("DNMPC_CODEGEN", "off")
+
+
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks added here
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test of the session's triangle fleets joins their xdist group (each fleet runs once, on one
+    worker) and is an integration test. Integration tests go first: the long runs start early and
+    the short tests fill in behind them, rather than one long run ending the lane alone."""
+    for item in items:
+        if {"triangle_run", "triangle_sweep"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(TRIANGLE_RUNS)
+            item.add_marker(pytest.mark.integration)
+    items.sort(key=lambda item: item.get_closest_marker("integration") is None)
 
 
 @pytest.fixture
@@ -38,11 +53,16 @@ def browser():
 
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
-    """A one-cell sweep of the triangle's first 3 s (nnlm:8), seed 1: `dnmpc up` in its own process."""
+    """tests/helpers.py SWEEP through the Python API, both cells at once: each `dnmpc up` in its own
+    process. Its directory and table."""
     import dnmpc
+    from supervisor.experiments.sweep import parse_param
+    from tests.helpers import SWEEP
 
+    scenario, param, seeds, duration = SWEEP
+    p = parse_param(param)
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep("scenarios/triangle.toml", {"duration": [3.0]}, seeds=[1], out=out, jobs=1)
+    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2)
 
 
 @pytest.fixture(scope="session")
