@@ -132,6 +132,8 @@ def up_cmd(
     insecure: bool = RUN_OPTIONS["insecure"],
     view: int = typer.Option(None, "--view", min=1, max=65535, help="Serve the live view on 127.0.0.1:PORT "
                              "(its fault buttons sealed with the run's key)."),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures and index.html at the "
+                                 "end (`dnmpc report RUN_DIR` draws them later)."),
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
 
@@ -141,7 +143,7 @@ def up_cmd(
 
         real_links(sc, None)  # none without the cluster: refused here, in one line
         return up(scenario, [a.id for a in sc.agents], sc.name, seed, duration, folder, str(clock), rtf,
-                  sc.supervisor_timeout, insecure, view=view)
+                  sc.supervisor_timeout, insecure, view=view, figures=figures)
 
     launch_fleet(scenario, seed, out, launch)
 

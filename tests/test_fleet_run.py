@@ -24,9 +24,11 @@ V5 = pytest.mark.xdist_group("v5")  # under xdist, one worker runs v5_run once f
 RUN_TIMEOUT_S = 300
 
 
-def up(scenario: str, out: Path, duration: float) -> subprocess.CompletedProcess:
+def up(scenario: str, out: Path, duration: float, figures: bool = False) -> subprocess.CompletedProcess:
+    """A run; its figures only where a test reads them (they cost 2 s of CPU a run)."""
     return subprocess.run([sys.executable, "-m", "supervisor.cli", "up", scenario, "--duration", str(duration),
-                           "--out", str(out)], capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+                           "--out", str(out), "--figures" if figures else "--no-figures"], capture_output=True,
+                          text=True, timeout=RUN_TIMEOUT_S)
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +39,7 @@ def v5() -> Path:
 @pytest.fixture(scope="module")
 def v5_run(tmp_path_factory, v5):
     out = tmp_path_factory.mktemp("v5")
-    r = up(str(v5), out, 3.0)
+    r = up(str(v5), out, 3.0, figures=True)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, json.loads((out / "summary.json").read_text()), read_events(out / "events.jsonl")
 
@@ -249,3 +251,4 @@ def test_ten_agents_end_with_exit_0_and_a_complete_summary(tmp_path):
     assert s["complete"] is True and s["n_agents"] == 10 and s["solves"] == 10 * 10
     assert [p["exit_code"] for p in s["processes"]] == [0] * 11
     assert "stopping the run" not in r.stderr
+    assert not (tmp_path / "run" / "index.html").exists() and (tmp_path / "run" / "events.parquet").exists()

@@ -28,7 +28,7 @@ ARGS = ["scenarios/triangle.toml", "--duration", str(DURATION_S), "--seed", "1"]
 
 
 def up(out: Path) -> list[str]:
-    return [sys.executable, "-m", "supervisor.cli", "up", *ARGS, "--out", str(out)]
+    return [sys.executable, "-m", "supervisor.cli", "up", *ARGS, "--out", str(out), "--no-figures"]
 
 
 def test_the_attacker_imports_only_zenoh_and_msgpack():

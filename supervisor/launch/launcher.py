@@ -32,7 +32,6 @@ from bus.session import free_endpoint
 from supervisor.launch.forkserver import ForkServer
 from supervisor.launch.progress import ProgressBar
 from supervisor.reports.event_table import fresh_event_table
-from supervisor.reports.report import write_report
 from supervisor.reports.summary import finish_summary
 
 STOP_GRACE_S = 2.0  # every process handles SIGINT within this
@@ -241,13 +240,15 @@ def _supervise(fleet: _Fleet, supervisor_timeout: float) -> int:
 
 def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
        clock: str = "lockstep", rtf: float = 1.0, supervisor_timeout: float = 10.0, insecure: bool = False,
-       placement: Placement | None = None, view: int | None = None, log: Path | None = None) -> int:
+       placement: Placement | None = None, view: int | None = None, log: Path | None = None,
+       figures: bool = True) -> int:
     """The run; its key is fresh, in a 0600 file of a private directory that lives as long as the run
     (restarted agents and the view read it too), named to the children by its path, never by its value.
     ``view``: also serve its live page on 127.0.0.1:view (a process of its own); ``log``: the
-    processes' output goes to this file, not to stderr."""
+    processes' output goes to this file, not to stderr; ``figures``: draw the report at the end (else
+    `dnmpc report` draws it later)."""
     args = (scenario_path, agent_ids, name, seed, duration, out, clock, rtf, supervisor_timeout,
-            placement or Placement(free_endpoint()), view, log)
+            placement or Placement(free_endpoint()), view, log, figures)
     if insecure:
         sys.stderr.write("dnmpc up: --insecure: the messages of this run are not authenticated\n")
         return _up(*args, ["--insecure"])
@@ -257,7 +258,7 @@ def up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration:
 
 def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration: float | None, out: Path,
         clock: str, rtf: float, supervisor_timeout: float, placement: Placement, view: int | None,
-        log: Path | None, auth: list[str]) -> int:
+        log: Path | None, figures: bool, auth: list[str]) -> int:
     run = f"{name}-{seed}-{os.getpid()}"
     # Started as a background job, SIGINT comes ignored, and the children would inherit that and ignore
     # stop()'s SIGINT: a handler of our own is reset to the default in every child.
@@ -278,8 +279,11 @@ def _up(scenario_path: str, agent_ids: list[int], name: str, seed: int, duration
     finish_summary(out, name, seed, clock, fleet.processes(), fleet.actions, fleet.safe_stops)
     if (out / "events.jsonl").exists():  # the table and figures even of a failed run: the log holds what happened
         fresh_event_table(out)
-        try:
-            write_report(out)
-        except ValueError as exc:
-            sys.stderr.write(f"dnmpc up: no report: {exc}\n")
+        if figures:
+            from supervisor.reports.report import write_report  # matplotlib: 0.85 s of CPU, only when drawing
+
+            try:
+                write_report(out)
+            except ValueError as exc:
+                sys.stderr.write(f"dnmpc up: no report: {exc}\n")
     return code

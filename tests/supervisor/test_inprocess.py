@@ -22,7 +22,7 @@ def test_in_process_run_reproduces_dnmpc_up_lockstep(tmp_path):
     path = tmp_path / "antipodal4.json"
     path.write_text(json.dumps(doc))
     real = tmp_path / "up"
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(path), "--out", str(real)],
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(path), "--out", str(real), "--no-figures"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     here = tmp_path / "inprocess"

@@ -65,7 +65,7 @@ def import_cpu_s() -> float:
 def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(tmp_path):
     start = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--duration",
-                        "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+                        "1", "--out", str(tmp_path), "--no-figures"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     said = {int(i): int(p) for i, p in re.findall(r"\[agent (\d)\] agent \d ready \(pid (\d+)\)", r.stderr)}
     s = json.loads((tmp_path / "summary.json").read_text())
