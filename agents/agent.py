@@ -85,8 +85,10 @@ def _trajectory(plan: Plan, offset: float) -> Trajectory:
 
 
 class Agent:
-    def __init__(self, cfg: AgentConfig):
-        self.cfg = cfg
+    def __init__(self, cfg: AgentConfig, tagged: bool = False):
+        """``tagged``: packets travel in envelopes tagged under the run key, which cover them, so they go
+        without their CRC and come without it (bus/packet.py)."""
+        self.cfg, self.tagged = cfg, tagged
         pb = OcpProblem(model=cfg.model, Np=cfg.Np, Nc=cfg.Nc, Q=cfg.Q, R=cfg.R, S=cfg.S, K=cfg.K,
                         heading_frame=cfg.K is not None,
                         collision=cfg.collision, constrained_states=cfg.constrained_states)
@@ -105,7 +107,7 @@ class Agent:
     def receive(self, data: bytes, now: float) -> None:
         """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
         try:
-            pkt = decode_packet(data, n=self.cfg.model.nz)
+            pkt = decode_packet(data, n=self.cfg.model.nz, tagged=self.tagged)
             if pkt.agent_id not in self.cfg.neighbours:  # the supervisor carries plans along our edges only
                 raise PacketError(f"agent_id: {pkt.agent_id} is not a neighbour {list(self.cfg.neighbours)}")
         except PacketError as exc:
@@ -219,4 +221,4 @@ class Agent:
         cost = step.solution.cost if step.source is Source.optimal else float("nan")
         return Control(step=0, u=tuple(step.u), source=str(step.source), solve_ms=step.solve_ms, cost=cost,
                        codec_error=sent.error, offset_estimate=self.offset, slack=step.solution.slack,
-                       codec=sent.codec.spec), encode_packet(pkt)
+                       codec=sent.codec.spec), encode_packet(pkt, tagged=self.tagged)

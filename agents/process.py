@@ -57,7 +57,7 @@ class _Process:
     """The agent's bus side: its subscriptions, publishers, envelope, clock estimate and supervisor watch."""
 
     def __init__(self, cfg: AgentConfig, transport: Transport, key: bytes | None = None):
-        self.cfg, self.agent = cfg, Agent(cfg)
+        self.cfg, self.agent = cfg, Agent(cfg, tagged=key is not None)  # a keyed opener verified every tag
         self.keys = keys = RunKeys(cfg.run)
         self.sealer, self.opener = Sealer(key), Opener(key)
         self.measurements = Inbox(transport, keys.measure(cfg.id))

@@ -9,7 +9,8 @@ decoding the echo. Both processes hold a fresh run key (a 0600 key file).
 
 The authentication overhead is measured in this one process as a ratio:
 encode + decode of the same packet with and without the envelope (tag and
-replay checks), in alternating blocks, so that a shared machine's load
+replay checks), each as its path needs it (an insecure run's packet with its
+CRC, a keyed run's without: the tag covers it), in alternating blocks, so that a shared machine's load
 affects both alike; the ratios of neighbouring blocks (p10-p90) show how far
 the load moved them.
 """
@@ -73,7 +74,7 @@ def echo(endpoint: str, run: str, key_file: str) -> int:
                 return 1
             if packet == b"stop":
                 break
-            decode_packet(packet)
+            decode_packet(packet, tagged=True)
             pong.put(sealer.seal(keys.deliver(0), packet))
         token.undeclare()
     return 0
@@ -87,8 +88,9 @@ def auth_overhead(plan: Plan, key: bytes) -> dict:
     def plain(k: int) -> None:
         decode_packet(encode_packet(Packet(agent_id=1, seq=k, plan=plan)))
 
-    def sealed(k: int) -> None:
-        decode_packet(opener.open(key_expr, sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=k, plan=plan)))))
+    def sealed(k: int) -> None:  # as in a keyed run: the packet without its CRC, which the tag covers
+        frame = sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=k, plan=plan), tagged=True))
+        decode_packet(opener.open(key_expr, frame), tagged=True)
 
     times: dict[str, list[float]] = {"plain": [], "sealed": []}
     for b in range(AUTH_BLOCKS):
@@ -140,11 +142,11 @@ def _round_trips(endpoint: str, keys: RunKeys, plan: Plan, key: bytes, key_file:
                 if k == WARMUP:
                     start = time.perf_counter()
                 t0 = time.perf_counter()
-                ping.put(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=k, plan=plan))))
+                ping.put(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=k, plan=plan), tagged=True)))
                 item = pongs.get(timeout=REPLY_TIMEOUT_S)
                 if item is None:
                     raise RuntimeError(f"bench bus: no echo for packet {k} within {REPLY_TIMEOUT_S} s")
-                got = decode_packet(opener.open(item[0], item[1]))
+                got = decode_packet(opener.open(item[0], item[1]), tagged=True)
                 t1 = time.perf_counter()
                 if got.seq != k:
                     raise RuntimeError(f"bench bus: echo of packet {got.seq} where {k} was expected")
@@ -162,7 +164,8 @@ def _round_trips(endpoint: str, keys: RunKeys, plan: Plan, key: bytes, key_file:
         "rtt_us": {"p50": float(np.percentile(rtt_us, 50)), "p99": float(np.percentile(rtt_us, 99)),
                    "max": float(rtt_us.max())},
         "msgs_per_s": 2 * round_trips / elapsed,
-        "packet_bytes": len(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=0, plan=plan)))),
+        "packet_bytes": len(sealer.seal(keys.plan(1), encode_packet(Packet(agent_id=1, seq=0, plan=plan),
+                                                                   tagged=True))),
         "round_trips": round_trips,
         "codec": CODEC,
     }

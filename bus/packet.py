@@ -2,13 +2,15 @@
 
 Frame layout (all integers big-endian)::
 
-    b"DN" | version u8 | flags u8 | msgpack body | [legacy signature 32 B] | CRC32 u32
+    b"DN" | version u8 | flags u8 | msgpack body | [CRC32 u32]
 
 The CRC covers everything before it and detects transport corruption.
 Authentication is not the packet's: every message of a run, packets
 included, travels in the run's authenticated envelope (bus/envelope.py,
-decisions D3). Frames written by the first encoders carry an HMAC of their
-own (flag ``SIGNED``); they still decode, the signature skipped.
+decisions D3). A packet sealed under the run key has no CRC (flag
+``TAGGED``): the envelope's tag covers it, and a receiver accepts such a
+frame only from an envelope whose tag it verified (``tagged=True``); an
+insecure run's packets and files keep their CRC.
 
 The body is a msgpack array (positions, not names, keep packets small)::
 
@@ -44,10 +46,10 @@ from bus.codecs import CodecError, codec_by_id
 MAGIC = b"DN"
 SCHEMA_VERSION = 2
 SUPPORTED_VERSIONS = frozenset({1, 2})
-FLAG_SIGNED = 0x01
+# 0x01 marked the first encoders' own HMAC, never written since the envelope (D3): such a frame is refused.
+FLAG_TAGGED = 0x02  # no CRC: the frame travels in a tagged envelope, whose tag covers it
 _HEADER = struct.Struct(">2sBB")
 _CRC = struct.Struct(">I")
-MAC_BYTES = 32
 
 # Sanity limits: a packet outside them is malformed, not merely large.
 MAX_HORIZON = 10_000
@@ -111,12 +113,16 @@ class Packet:
     offset: float = 0.0  # the sender's clock offset estimate (local - reference), s
 
 
+_PLAIN_HEADER, _TAGGED_HEADER = _HEADER.pack(MAGIC, SCHEMA_VERSION, 0), _HEADER.pack(MAGIC, SCHEMA_VERSION, FLAG_TAGGED)
+
+
 def _plan_body(p: Plan) -> list:
     return [float(p.stamp), float(p.T), p.np, p.n, p.codec_id, p.codec_param, bytes(p.payload)]
 
 
-def encode_packet(pkt: Packet) -> bytes:
-    """Serialise ``pkt`` (the envelope of bus/envelope.py authenticates it)."""
+def encode_packet(pkt: Packet, *, tagged: bool = False) -> bytes:
+    """Serialise ``pkt`` (the envelope of bus/envelope.py authenticates it); ``tagged``: it will be sealed
+    under the run key, so it goes without its CRC."""
     relay = None
     if pkt.relay is not None:
         relay = [pkt.relay.origin, pkt.relay.hops, _plan_body(pkt.relay.plan), float(pkt.relay.origin_offset)]
@@ -127,14 +133,17 @@ def encode_packet(pkt: Packet) -> bytes:
             [[float(v) for v in row] for row in pkt.goals.formation],
         ]
     body = msgpack.packb([pkt.agent_id, pkt.seq, _plan_body(pkt.plan), relay, goals, float(pkt.offset)])
-    frame = _HEADER.pack(MAGIC, SCHEMA_VERSION, 0) + body
+    if tagged:
+        return _TAGGED_HEADER + body
+    frame = _PLAIN_HEADER + body
     return frame + _CRC.pack(zlib.crc32(frame))
 
 
-def decode_packet(data: bytes, *, n: int | None = None) -> Packet:
-    """Parse and validate a frame; with ``n``, every plan in it must have n states."""
+def decode_packet(data: bytes, *, n: int | None = None, tagged: bool = False) -> Packet:
+    """Parse and validate a frame; with ``n``, every plan in it must have n states. ``tagged``: ``data``
+    comes out of an envelope whose tag verified under the run key, so it may lack its CRC."""
     try:
-        pkt = _decode(bytes(data))
+        pkt = _decode(bytes(data), tagged)
     except PacketError:
         raise
     except Exception as exc:  # anything else about bad input is still a bad packet
@@ -145,7 +154,7 @@ def decode_packet(data: bytes, *, n: int | None = None) -> Packet:
     return pkt
 
 
-def _decode(data: bytes) -> Packet:
+def _decode(data: bytes, tagged: bool) -> Packet:
     if len(data) > MAX_FRAME_BYTES:
         raise PacketError(f"frame: {len(data)} bytes exceeds {MAX_FRAME_BYTES}")
     if len(data) < _HEADER.size + _CRC.size:
@@ -155,17 +164,16 @@ def _decode(data: bytes) -> Packet:
         raise PacketError(f"frame: bad magic {magic!r}")
     if version not in SUPPORTED_VERSIONS:
         raise PacketError(f"version: {version} not supported (supported: {sorted(SUPPORTED_VERSIONS)})")
-    if flags & ~FLAG_SIGNED:
+    if flags & ~FLAG_TAGGED:
         raise PacketError(f"flags: unknown bits 0x{flags:02x}")
-    (crc,) = _CRC.unpack_from(data, len(data) - _CRC.size)
-    frame = data[: -_CRC.size]
-    if zlib.crc32(frame) != crc:
-        raise PacketError("crc32: integrity check failed")
-    if flags & FLAG_SIGNED:  # a legacy signature: the envelope authenticates now
-        if len(frame) < _HEADER.size + MAC_BYTES:
-            raise PacketError("signature: truncated")
-        frame = frame[:-MAC_BYTES]
-    body = msgpack.unpackb(frame[_HEADER.size :], raw=False, strict_map_key=True)
+    if not flags:
+        (crc,) = _CRC.unpack_from(data, len(data) - _CRC.size)
+        data = data[: -_CRC.size]
+        if zlib.crc32(data) != crc:
+            raise PacketError("crc32: integrity check failed")
+    elif not tagged:  # nothing checked its integrity: refused as a frame without its CRC would be
+        raise PacketError("crc32: missing, and the frame is not from an envelope tagged under the run key")
+    body = msgpack.unpackb(memoryview(data)[_HEADER.size :], raw=False, strict_map_key=True)
     fields = 5 if version == 1 else 6
     if not isinstance(body, list) or len(body) != fields:
         raise PacketError(f"body: expected an array of {fields} fields (version {version})")

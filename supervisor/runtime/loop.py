@@ -60,7 +60,7 @@ class Supervisor:
         self.wall = cfg.clock == "wall"
         self.rec = Recorder(cfg.out / "events.jsonl")
         self.plants = Plants(cfg.plants, cfg.seed, cfg.r_min)
-        self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec)
+        self.net = Emulator(cfg.receivers, cfg.links, cfg.seed, self.rec, tagged=self.boundary.authenticated)
         self.next_k = {p.id: p.first_sample() for p in cfg.plants}  # each agent samples on its own clock
         self.due_at = {p.id: p.sample_step(self.next_k[p.id], cfg.h) for p in cfg.plants}  # its fine step
         self.beacon = transport.publisher(keys.clock())

@@ -1,5 +1,6 @@
 """An agent's boundary for delivered packets: plans of the wrong state dimension or from an agent that
-is not its neighbour are refused and counted by kind, and change nothing it knows."""
+is not its neighbour, or without a CRC where no tag covered them, are refused and counted by kind, and
+change nothing it knows."""
 
 from __future__ import annotations
 
@@ -12,12 +13,13 @@ from supervisor.scenario.files import load_fleet
 from supervisor.scenario.fleet_config import agent_config
 
 
-def plan_packet(agent_id: int, n: int = 6, np_: int = 21, t0: float = 0.0) -> bytes:
+def plan_packet(agent_id: int, n: int = 6, np_: int = 21, t0: float = 0.0, tagged: bool = False) -> bytes:
     times = t0 + 0.1 * np.arange(np_)
     codec = codec_from_spec("raw64")
     payload = codec.encode(times, np.ones((np_, n)))
     return encode_packet(Packet(agent_id=agent_id, seq=0, plan=Plan(
-        stamp=t0, T=0.1, np=np_, n=n, codec_id=codec.codec_id, codec_param=codec.param, payload=payload)))
+        stamp=t0, T=0.1, np=np_, n=n, codec_id=codec.codec_id, codec_param=codec.param, payload=payload)),
+        tagged=tagged)
 
 
 def test_bad_deliveries_are_refused_and_counted():
@@ -33,3 +35,18 @@ def test_bad_deliveries_are_refused_and_counted():
     assert agent.plans == {} and agent.leader_plan is None
     agent.receive(plan_packet(neighbour), now=0.0)
     assert set(agent.plans) == {neighbour} and agent.rejections.total == 3
+
+
+def test_a_packet_without_its_crc_needs_a_keyed_run():
+    """A keyed run's agent sends its packets without a CRC (the tag covers them) and takes them so; an
+    insecure run's agent, whose envelopes carry no verified tag, refuses them."""
+    sc = load_fleet("scenarios/v5.toml")
+    cfg = agent_config(sc, 5, "tcp/127.0.0.1:1", "r")
+    neighbour = cfg.neighbours[0]
+    insecure, keyed = Agent(cfg), Agent(cfg, tagged=True)
+    insecure.receive(plan_packet(neighbour, tagged=True), now=0.0)
+    assert insecure.rejections.by_kind() == (("deliver", 1),) and insecure.plans == {}
+    keyed.receive(plan_packet(neighbour, tagged=True), now=0.0)
+    keyed.receive(plan_packet(neighbour, t0=0.1), now=0.1)  # with a CRC: checked, taken
+    assert keyed.rejections.total == 0 and set(keyed.plans) == {neighbour}
+    assert keyed.plans[neighbour].stamp == 0.1

@@ -14,8 +14,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bus.codecs import codec_by_id, codec_from_spec
+from bus.envelope import EnvelopeError, Opener, Sealer
 from bus.packet import (
-    FLAG_SIGNED,
+    FLAG_TAGGED,
     MAGIC,
     Goals,
     Packet,
@@ -28,6 +29,7 @@ from bus.packet import (
 from tests.helpers import corrupt
 
 VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
+KEY, KEY_EXPR = bytes(range(32)), "dnmpc/run/plan/2"
 
 
 def make_packet(spec="nn:8", np_=40, n=6, relay=True, goals=True) -> Packet:
@@ -64,13 +66,33 @@ def test_model_dimension_is_checked():
     assert decode_packet(encode_packet(pkt), n=3) == pkt
 
 
-def test_legacy_signature_is_skipped():
-    """A frame of the first encoders, signed by itself: the envelope authenticates now (D3)."""
-    frame = encode_packet(make_packet())[:-4]
-    signed = bytearray(frame + bytes(32))
-    signed[3] = FLAG_SIGNED
-    signed = bytes(signed)
-    assert decode_packet(signed + struct.pack(">I", zlib.crc32(signed))) == make_packet()
+def test_tagged_packet_goes_without_its_crc():
+    """Sealed under the run key, a packet drops its CRC; it decodes only where a tag was verified."""
+    pkt = make_packet()
+    tagged, plain = encode_packet(pkt, tagged=True), encode_packet(pkt)
+    assert len(tagged) == len(plain) - 4 and tagged[3] == FLAG_TAGGED and plain[3] == 0
+    assert decode_packet(tagged, tagged=True) == pkt
+    assert decode_packet(plain, tagged=True) == pkt  # a CRC is still checked where there is one
+    with pytest.raises(PacketError, match="crc32: missing"):
+        decode_packet(tagged)  # an insecure run, or a file: nothing covers it
+
+
+def test_signed_frames_of_the_first_encoders_are_refused():
+    """Flag 0x01 marked a packet's own HMAC, which no encoder writes since the envelope (D3)."""
+    frame = bytearray(encode_packet(make_packet())[:-4])
+    frame[3] = 0x01
+    with pytest.raises(PacketError, match="flags: unknown bits 0x01"):
+        decode_packet(bytes(frame) + struct.pack(">I", zlib.crc32(bytes(frame))), tagged=True)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_corrupted_tagged_packets_never_reach_the_decoder(data):
+    """Without a CRC the tag is a tagged packet's only integrity check: any corruption of the sealed
+    frame is refused by the envelope."""
+    sealed = Sealer(KEY).seal(KEY_EXPR, encode_packet(make_packet(), tagged=True))
+    with pytest.raises(EnvelopeError):
+        Opener(KEY).open(KEY_EXPR, corrupt(data, sealed))
 
 
 def test_version_is_checked():
@@ -84,7 +106,7 @@ def test_version_is_checked():
 def test_shipped_vectors_decode(path):
     """Each vector decodes to what its JSON describes, its plan to the listed states."""
     d = json.loads(path.with_suffix(".json").read_text())
-    pkt = decode_packet(path.read_bytes())  # v1 vectors: offsets 0; signed ones: the signature skipped
+    pkt = decode_packet(path.read_bytes())  # v1 vectors: offsets 0
     assert pkt.agent_id == d["agent_id"] and pkt.seq == d["seq"]
     assert pkt.plan.stamp == d["plan"]["stamp"] and pkt.plan.T == d["plan"]["T"]
     assert (pkt.plan.np, pkt.plan.n) == (d["plan"]["np"], d["plan"]["n"])
@@ -99,19 +121,20 @@ def test_shipped_vectors_decode(path):
         assert pkt.relay.origin_offset == d["relay"].get("origin_offset", 0.0)
     if d.get("goals"):
         assert [list(r) for r in pkt.goals.waypoints] == d["goals"]["waypoints"]
-    assert path.read_bytes()[3] == (FLAG_SIGNED if d["signed"] else 0)
+    assert path.read_bytes()[3] == 0  # files keep their CRC
 
 
 GOOD = encode_packet(make_packet())
-GOOD_SIGNED = (VECTORS / "v2_nn_relay_offsets_signed.bin").read_bytes()
+GOOD_VECTOR = (VECTORS / "v2_nn_relay_offsets.bin").read_bytes()
+GOOD_TAGGED = encode_packet(make_packet(), tagged=True)
 
 
 @settings(max_examples=300, deadline=None)
 @given(data=st.data())
 def test_random_corruption_raises_packet_error(data):
-    frame = corrupt(data, data.draw(st.sampled_from([GOOD, GOOD_SIGNED])))
+    frame = corrupt(data, data.draw(st.sampled_from([GOOD, GOOD_VECTOR, GOOD_TAGGED])))
     with pytest.raises(PacketError):
-        decode_packet(frame)
+        decode_packet(frame)  # a tagged frame outside a verified envelope: refused however it was changed
 
 
 def reframe(body_obj, version: int = 2) -> bytes:

@@ -16,8 +16,10 @@ from supervisor.runtime.recorder import Recorder
 
 class Emulator:
     def __init__(self, receivers: dict[int, list[int]], links: dict[tuple[int, int], LinkModel], seed: int,
-                 rec: Recorder):
-        self.receivers, self.links, self.rec = receivers, dict(links), rec  # a copy: live cuts change it
+                 rec: Recorder, tagged: bool = False):
+        """``tagged``: plans come out of envelopes whose tags verified under the run key (bus/packet.py)."""
+        self.receivers, self.rec, self.tagged = receivers, rec, tagged
+        self.links = dict(links)  # a copy: live cuts change it
         # One random stream per link: the plans of one step arrive in whatever order the agents finish,
         # and a shared stream would hand out delays by that race.
         self.rng = {(a, b): np.random.default_rng([seed, 1, a, b]) for a, b in links}
@@ -34,7 +36,7 @@ class Emulator:
         raises PacketError: it is never carried."""
         self.stats["sent"] += 1
         try:
-            pkt = decode_packet(data)
+            pkt = decode_packet(data, tagged=self.tagged)
             if pkt.agent_id != sender:  # the envelope bound the key expression to its sender, not the body
                 raise PacketError(f"agent_id: {pkt.agent_id} published on the key of agent {sender}")
             if pkt.relay is not None and pkt.relay.origin not in self.receivers:

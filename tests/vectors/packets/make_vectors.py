@@ -38,10 +38,7 @@ def main() -> None:
     for spec in sorted(HERE.glob("*.json")):
         if spec.with_suffix(".bin").exists():
             continue
-        d = json.loads(spec.read_text())
-        if d.get("signed"):
-            raise SystemExit(f"{spec.name}: packets are no longer signed (the envelope authenticates, D3)")
-        frame = encode_packet(packet_from(d))
+        frame = encode_packet(packet_from(json.loads(spec.read_text())))  # with its CRC: a file has no envelope
         spec.with_suffix(".bin").write_bytes(frame)
         print(spec.stem, len(frame), "bytes")
 
