@@ -59,12 +59,15 @@ def _derivatives(w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> list[ca.Function]:
     """The SQP's functions, named as FUNCTION_NAMES: (f, grad f, g, Jg), the Hessian of the
     Lagrangian, (f, g). First derivatives and the Hessian are separate calls: the Hessian is the
     expensive one (0.65 ms of 0.8 for the AUV at Np = 20 in the VM) and the final KKT check needs
-    only first derivatives."""
+    only first derivatives. The Hessian is the block of the leading variables that have curvature:
+    those after them (the OCP's slacks) enter f and g linearly, so the rest of it is zero."""
     lam_g = ca.SX.sym("lam_g", g.size1())
     lag = f + (lam_g.T @ g if g.size1() else 0)
     jac_g = ca.densify(ca.jacobian(g, w))
+    curved = ca.jacobian_sparsity(ca.gradient(lag, w), w).get_triplet()[0]  # rows with a nonzero
+    head = w[: max(curved, default=0) + 1]
     return [ca.Function("sqp_eval", [w, p], [f, ca.densify(ca.gradient(f, w)), g, jac_g]),
-            ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, w)[0])]),
+            ca.Function("sqp_hess", [w, p, lam_g], [ca.densify(ca.hessian(lag, head)[0])]),
             ca.Function("sqp_fg", [w, p], [f, g])]
 
 
@@ -84,14 +87,19 @@ class _Compiled:
             self._buf.set_res(i, memoryview(o))
 
     def __call__(self, *args) -> list[np.ndarray]:
-        for dst, src in zip(self._args, args, strict=True):
+        """The outputs at ``args``; inputs after those given keep the values they had (zeros at first)."""
+        for dst, src in zip(self._args[: len(args)], args, strict=True):
             dst[:] = np.ravel(src)
         self._trigger()
         # column-major (CasADi) to numpy shapes; copies, so callers may keep them
         return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes, strict=True)]
 
+    def failed(self) -> bool:
+        """The last call returned an error (a QP that did not succeed): stats() says which."""
+        return self._buf.ret() != 0
+
     def stats(self) -> dict:
-        """The function's statistics of the last call (a QP's success and return status)."""
+        """The function's statistics of the last call (a QP's return status)."""
         return self._buf.stats()
 
 
@@ -134,25 +142,38 @@ class DenseSqp:
             functions = load(k, FUNCTION_NAMES) or submit(k, fg, derivatives, FUNCTION_NAMES, mode)
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
+        self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
         qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
                       {"printLevel": "none", "error_on_fail": False})
         # The QP through the buffer API as well: its dict call converted seven arrays to DM and
-        # back, 0.46 ms of CPU per QP against 0.15 (decisions D53).
+        # back, 0.46 ms of CPU per QP against 0.15 (decisions D53). Its inputs x0, lam_x0, lam_a0, q
+        # and p stay zero: never passed.
         self._qp_call = _Compiled(qp)
-        self._qp_zeros = [np.zeros(qp.nnz_in(i)) for i in range(7, qp.n_in())]  # x0, lam_x0, lam_a0, q, p
+
+    def _convexified(self, h: np.ndarray) -> np.ndarray:
+        """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear
+        variables' zero block gets the floor (as its zero eigenvalues would), so only the curved block
+        is decomposed (16 of 36 variables for the AUV at Np = 20)."""
+        vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
+        floor = EIG_FLOOR * max(1.0, np.abs(vals).max())
+        k = self._n_curved
+        hc = np.zeros((self.nw, self.nw))
+        hc[:k, :k] = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
+        hc[range(k, self.nw), range(k, self.nw)] = floor
+        return hc
 
     @staticmethod
     def _violation(w, g, lbx, ubx, lbg, ubg) -> float:
-        v = max(np.max(lbx - w, initial=0.0), np.max(w - ubx, initial=0.0))
+        v = max(0.0, (lbx - w).max(), (w - ubx).max())  # w is never empty
         if g.size:
-            v = max(v, np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0))
+            v = max(v, (lbg - g).max(), (g - ubg).max())
         return float(v)
 
     def _l1(self, g, lbg, ubg) -> float:
         if not g.size:
             return 0.0
-        return float(np.sum(np.maximum(lbg - g, 0.0)) + np.sum(np.maximum(g - ubg, 0.0)))
+        return float(np.maximum(lbg - g, 0.0).sum() + np.maximum(g - ubg, 0.0).sum())
 
     def solve(self, w0, p, lbx, ubx, lbg, ubg) -> SqpResult:
         opt = self.options
@@ -171,27 +192,23 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:
                 break
-            (h,) = self._hess(w, p, lam_g)
-            vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
-            floor = EIG_FLOOR * max(1.0, np.max(np.abs(vals)))
-            hc = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
+            hc = self._convexified(*self._hess(w, p, lam_g))
             if self.ng:
                 a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
             else:
                 a_args = ((), (), ())
-            d, _, new_lam_g, new_lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w, *self._qp_zeros)
-            stats = self._qp_call.stats()
-            if not stats["success"]:
-                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {stats['return_status']}", it)
+            d, _, new_lam_g, new_lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w)
+            if self._qp_call.failed():
+                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp_call.stats()['return_status']}", it)
             d, new_lam_x = d.ravel(), new_lam_x.ravel()
             new_lam_g = new_lam_g.ravel() if self.ng else lam_g
-            if np.max(np.abs(d), initial=0.0) <= 1e-12 * (1.0 + np.max(np.abs(w))):
+            if abs(d).max() <= 1e-12 * (1.0 + abs(w).max()):
                 lam_g, lam_x = new_lam_g, new_lam_x
                 continue  # no step: the next evaluation checks the KKT conditions
             nu = max(nu, 1.1 * np.max(np.abs(new_lam_g), initial=0.0))
-            merit0 = f + nu * self._l1(g, lbg, ubg)
-            # Directional derivative of the l1 merit along a QP step.
-            slope = gf @ d - nu * self._l1(g, lbg, ubg)
+            l1 = self._l1(g, lbg, ubg)
+            merit0 = f + nu * l1
+            slope = gf @ d - nu * l1  # directional derivative of the l1 merit along a QP step
             if viol <= opt.tol_pr and -slope <= NOISE * max(1.0, abs(f)):
                 return SqpResult(w, new_lam_g, new_lam_x, True, "converged (no resolvable decrease)", it)
             alpha, accepted = 1.0, False

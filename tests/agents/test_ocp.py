@@ -226,3 +226,27 @@ def test_problem_validation_names_field(field, kwargs, match):
     args = {"model": mdl, "Np": 5, "Nc": 2, "Q": Q, "R": R, **kwargs}
     with pytest.raises(ValueError, match=match):
         OcpProblem(**args)
+
+
+def test_an_infeasible_qp_fails_the_solve_with_its_status():
+    """w0 + w1 = 1 with |w| <= 0.1: the first QP is infeasible, and the SQP says so (qpOASES' status)."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    sqp = DenseSqp(w, p, ca.sumsqr(w), w[0] + w[1])
+    res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -0.1), np.full(2, 0.1), np.ones(1), np.ones(1))
+    assert not res.success and res.iterations == 0
+    assert res.status.startswith("QP failed: ") and "infeasib" in res.status
+
+
+def test_the_hessian_is_decomposed_over_the_curved_variables_only():
+    """Variables that enter f and g linearly (the OCP's slacks) have no Hessian block: the SQP's Hessian
+    covers the leading curved ones, and the convexified matrix has the eigenvalue floor on the rest."""
+    w, p = ca.SX.sym("w", 4), ca.SX.sym("p", 0)
+    sqp = DenseSqp(w, p, (w[0] - 1) ** 4 + w[0] * w[1] + 3 * w[2] + w[3], ca.vertcat(w[1] ** 2 - w[2]))
+    assert sqp._n_curved == 2
+    h = np.array([[-2.0, 1.0], [1.0, 2.0]])
+    hc = sqp._convexified(h)
+    vals = np.linalg.eigvalsh(h)
+    np.testing.assert_allclose(np.linalg.eigvalsh(hc[:2, :2]), np.sort(np.abs(vals)), rtol=1e-12)
+    floor = 1e-8 * np.abs(vals).max()
+    np.testing.assert_allclose(hc[2:, 2:], floor * np.eye(2), rtol=1e-12)
+    assert not hc[:2, 2:].any() and not hc[2:, :2].any()
