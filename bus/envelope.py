@@ -34,7 +34,10 @@ VERSION = 1
 FLAG_TAGGED = 0x01
 TAG_BYTES = 16  # BLAKE2b-128: forging needs 2^128 tries; half the bytes of HMAC-SHA256, faster to compute
 KEY_BYTES = 32  # a fresh run key: 256 random bits
-_HEADER = struct.Struct(">2sBBQ")
+# Read as one word (magic, version, flags) and the seq: one compare tells a tagged frame of this version.
+_HEADER = struct.Struct(">IQ")
+_TAGGED, _UNTAGGED = (int.from_bytes(MAGIC + bytes([VERSION, flags])) for flags in (FLAG_TAGGED, 0))
+_HEADER_BYTES = _HEADER.size
 # Senders' and receivers' wall clocks may differ by NTP's error across hosts, and a receiver may open a
 # frame seconds after its arrival (a lockstep stall while an agent restarts, 1-4 s; a stall fault): 60 s
 # is far above both, and a replay to a fresh receiver must come from the last minute.
@@ -60,8 +63,8 @@ class EnvelopeError(ValueError):
 
 
 # Bound once: the envelope costs a few microseconds, and global and attribute lookups are a third of them.
-_pack, _unpack, _blake2b, _now_ns, _same = _HEADER.pack, _HEADER.unpack_from, hashlib.blake2b, time.time_ns, \
-    hmac.compare_digest
+_pack, _unpack, _blake2b, _now, _same = _HEADER.pack, _HEADER.unpack_from, hashlib.blake2b, time.time, \
+    hmac.compare_digest  # the clock in microseconds as int(_now() * 1e6): cheaper than time_ns() // 1000
 
 
 def _keyed(key: bytes, key_expr: str):
@@ -87,16 +90,16 @@ class Sealer:
         self._keyed: dict[str, object] = {}  # per key expression this process publishes on (a few)
 
     def seal(self, key_expr: str, message: bytes) -> bytes:
-        seq = _now_ns() // 1000
+        seq = int(_now() * 1e6)
         if seq <= self._seq:
             seq = self._seq + 1
         self._seq = seq
         keyed = self._keyed.get(key_expr)
         if keyed is None:
             if self.key is None:
-                return _pack(MAGIC, VERSION, 0, seq) + message
+                return _pack(_UNTAGGED, seq) + message
             keyed = self._keyed[key_expr] = _keyed(self.key, key_expr)
-        frame = _pack(MAGIC, VERSION, FLAG_TAGGED, seq) + message  # one update of it: fewer calls than a join
+        frame = _pack(_TAGGED, seq) + message  # one update of it: fewer calls than a join
         h = keyed.copy()
         h.update(frame)
         return frame + h.digest()
@@ -116,15 +119,12 @@ class Opener:
     def open(self, key_expr: str, data: bytes) -> bytes:
         """The message inside ``data`` received on ``key_expr``; EnvelopeError if refused."""
         try:
-            magic, version, flags, seq = _unpack(data)
+            head, seq = _unpack(data)
         except struct.error:
             raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)") from None
-        if magic != MAGIC or version != VERSION or flags & ~FLAG_TAGGED:
-            raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
-        end = len(data)
-        if flags:
-            end -= TAG_BYTES
-            if end < _HEADER.size:
+        if head == _TAGGED:
+            end = len(data) - TAG_BYTES
+            if end < _HEADER_BYTES:
                 raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
             if self.key:
                 keyed = self._keyed.get(key_expr) or _keyed(self.key, key_expr)
@@ -133,12 +133,16 @@ class Opener:
                 if not _same(data[end:], h.digest()):
                     raise EnvelopeError(Refusal.forged, "envelope: tag does not verify under the run key")
                 self._keyed[key_expr] = keyed  # authentic: a key expression of the run
+        elif head != _UNTAGGED:
+            raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
         elif self.key:
             raise EnvelopeError(Refusal.forged, "envelope: untagged frame where the run key is required")
-        if abs(seq - _now_ns() // 1000) > self.window_us:
+        else:
+            end = len(data)
+        if abs(seq - int(_now() * 1e6)) > self.window_us:
             raise EnvelopeError(Refusal.stale, f"envelope: stamp {seq / 1e6:.3f} s is outside the "
                                                f"{self.window_us / 1e6:.0f} s window of this receiver's clock")
         if seq <= self._last.get(key_expr, -1):
             raise EnvelopeError(Refusal.replayed, f"envelope: seq {seq} already seen on {key_expr[:80]}")
         self._last[key_expr] = seq
-        return data[_HEADER.size : end]
+        return data[_HEADER_BYTES:end]
