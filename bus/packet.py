@@ -166,14 +166,14 @@ def _decode(data: bytes, tagged: bool) -> Packet:
         raise PacketError(f"version: {version} not supported (supported: {sorted(SUPPORTED_VERSIONS)})")
     if flags & ~FLAG_TAGGED:
         raise PacketError(f"flags: unknown bits 0x{flags:02x}")
+    end = len(data)
     if not flags:
-        (crc,) = _CRC.unpack_from(data, len(data) - _CRC.size)
-        data = data[: -_CRC.size]
-        if zlib.crc32(data) != crc:
+        end -= _CRC.size
+        if zlib.crc32(data[:end]) != _CRC.unpack_from(data, end)[0]:
             raise PacketError("crc32: integrity check failed")
     elif not tagged:  # nothing checked its integrity: refused as a frame without its CRC would be
         raise PacketError("crc32: missing, and the frame is not from an envelope tagged under the run key")
-    body = msgpack.unpackb(memoryview(data)[_HEADER.size :], raw=False, strict_map_key=True)
+    body = msgpack.unpackb(data[_HEADER.size : end], raw=False, strict_map_key=True)
     fields = 5 if version == 1 else 6
     if not isinstance(body, list) or len(body) != fields:
         raise PacketError(f"body: expected an array of {fields} fields (version {version})")
