@@ -20,7 +20,7 @@ from agents.controller import Controller, Source
 from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
-from agents.reference import PathClock, WaypointPath, unwrap_heading
+from agents.reference import PathClock, WaypointPath, slot_approach, unwrap_heading
 from agents.right_of_way import RightOfWay
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id
@@ -63,6 +63,8 @@ class AgentConfig:
     lease_ms: int | None = None  # the Zenoh lease (bus/session.py); None: Zenoh's
     keep_right: float = 0.0  # unit of the goal's offset to the right in conflicts (agents/right_of_way.py); 0: off
     leash: float | None = None  # an own path waits while the vehicle is farther than this; None: never
+    approach: float | None = None  # a follower farther than this from its slot heads straight for it; None: never
+    cruise_speed: float = 0.0  # the reference's speed: the cap of a follower's catch-up (``approach``)
 
 
 @dataclass
@@ -100,6 +102,7 @@ class Agent:
         self.rejections = Rejections(log, f"agent {cfg.id}")  # refused messages, by kind and sender
         self.seq = 0
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
+        self.path_left = np.inf  # of an own path at its current time (m)
         self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * cfg.collision.r_min, tuple(cfg.model.position))
 
     def receive(self, data: bytes, now: float) -> None:
@@ -152,6 +155,8 @@ class Agent:
             tau = t if self.path_clock is None else self.path_clock(t, z0[:2], path)
             g = path(times - t + tau)
             gap = float(np.linalg.norm(g[0, :2] - z0[:2]))
+            if self.path_clock is not None:  # an own path ends in a hold: the most the goal moves aside (D-M2)
+                self.path_left = path.remaining(tau)
             ended = path.remaining(tau) < HOME_RADIUS
             if self.path_clock is not None and (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
                 # Head straight for the path's point: a vehicle without brakes or a sideways thrust
@@ -161,6 +166,8 @@ class Agent:
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
             g[:, :2] += np.array([self.slots_at(tk)[cfg.id] for tk in times])
+            if cfg.approach is not None and np.linalg.norm(g[0, :2] - z0[:2]) > cfg.approach:
+                g = slot_approach(g, z0[:2], times - t, cfg.cruise_speed, cfg.model.coast_rate or 1.0)
         else:  # nothing heard from the leader yet: keep going as we are
             g = constant_velocity_tail(z0, times - t)
         return unwrap_heading(g, z0[2])
@@ -200,7 +207,7 @@ class Agent:
                 active[s] = 1.0
         goal = self.goal(t, z0)
         if cfg.keep_right:
-            goal = self.right_of_way(goal, neigh, active, mdl.T)
+            goal = self.right_of_way(goal, neigh, active, mdl.T, self.path_left)
             self.counts["keep_right"] += self.right_of_way.offset > 0
         sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
                         neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),

@@ -111,6 +111,21 @@ class WaypointPath:
         return out
 
 
+def slot_approach(slot: np.ndarray, position: np.ndarray, dt: np.ndarray, cruise_speed: float,
+                  rate: float) -> np.ndarray:
+    """A straight run from ``position`` to where the slot trajectory ``slot`` (rows at times ``dt``
+    from now) will be at its last row, at the slot's speed plus ``rate`` (1/s) times the gap, the
+    relative speed a vehicle coasting at that rate sheds as the gap closes, at most the slot's or the
+    cruise's speed more. A follower off its slot then points at it instead of along the leader's
+    heading, which from ahead of the slot or beside it a vehicle without brakes or sideways thrust
+    does not turn out of within a horizon: one coasted to rest for 33 s 40 m ahead of its slot
+    (decisions D-M1). The target moves on, so the run does not slow to its end."""
+    gap = float(np.linalg.norm(slot[0, :2] - position))
+    v_slot = float(np.hypot(*slot[-1, 3:5]))
+    speed = v_slot + min(rate * gap, max(v_slot, cruise_speed))
+    return WaypointPath([position, slot[-1, :2]], speed)(dt)
+
+
 def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.ndarray:
     """Shift goal headings by multiples of 2 pi to lie nearest ``theta_now``, continuous in time."""
     g = np.array(goal, dtype=float)

@@ -19,6 +19,10 @@ from supervisor.scenario.gate import PLANT_STEP_S
 from supervisor.scenario.resolve import fleet_model, settings
 from supervisor.scenario.schema import FleetScenario, ScenarioError
 
+# A follower farther than this many R_min from its slot heads straight for it (decisions D-M1): at
+# one R_min it circled its slot, handed over at the speed of its catch-up
+APPROACH = 3.0
+
 
 def own_path(sc: FleetScenario, a) -> WaypointPath | None:
     """The agent's own goal as a path from its start: the leader's reference, its goal or waypoints;
@@ -65,10 +69,13 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, leas
         xi_N=sc.uncertainty.xi_N,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=model.constrained, silence_s=sc.supervisor_timeout,
-        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms, keep_right=d.keep_right * sc.r_min,
+        clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms,
+        # the formation's leader has the right of way: its goal is the formation's reference (D-M1)
+        keep_right=0.0 if agent_id == sc.leader else d.keep_right * sc.r_min,
         # only an agent's own goal waits for it: a leader on the scenario's reference keeps reference
         # time, as the formation examples were designed
         leash=d.leash * sc.r_min if a.own_path is not None else None,
+        approach=APPROACH * sc.r_min if sc.keeps_slot(a) else None, cruise_speed=sc.cruise_speed,
     )
 
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.reference import PathClock, WaypointPath
+from agents.reference import PathClock, WaypointPath, slot_approach
 from agents.right_of_way import CROWD_RANGE, RANGE, RightOfWay, clearing_offset, keep_right
 
 
@@ -54,6 +54,31 @@ def test_right_of_way_grows_at_once_and_relaxes_slowly():
     clear = rule(_east(), head_on, np.zeros(1), dt=0.1)  # the neighbour gone: back by 0.5 m/s * 0.1 s
     assert rule.offset == pytest.approx(2.45)
     np.testing.assert_allclose(clear[:, 1], -2.45)
+
+
+def test_right_of_way_never_moves_the_goal_farther_than_its_cap():
+    rule = RightOfWay(unit=2.0, clearance=3.0, position=(0, 1))
+    head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]
+    moved = rule(_east(), head_on, np.ones(1), dt=0.1, cap=1.0)  # 1 m from where its path ends
+    assert rule.offset == pytest.approx(1.0)  # 2.5 would clear, the cap keeps it at its goal
+    np.testing.assert_allclose(moved[:, 1], -1.0)
+    rule(_east(), head_on, np.ones(1), dt=0.1, cap=0.0)
+    assert rule.offset == 0.0
+
+
+def test_slot_approach_runs_straight_at_the_slot_faster_by_what_the_gap_would_coast_off():
+    k, v = 0.2, 2.0
+    dt = 0.1 * np.arange(21)
+    slot = np.zeros((21, 6))
+    slot[:, 0], slot[:, 3] = v * dt, v  # the slot moves east at 2 m/s from (0, 0)
+    behind = slot_approach(slot, np.array([0.0, -5.0]), dt, cruise_speed=v, rate=k)  # 5 m south of it
+    aim = slot[-1, :2] - [0.0, -5.0]
+    np.testing.assert_allclose(behind[:, 2], math.atan2(aim[1], aim[0]))  # pointing at the slot in 2 s
+    np.testing.assert_allclose(np.hypot(behind[:5, 3], behind[:5, 4]), v + k * 5.0)  # 2 m/s + 0.2/s * 5 m
+    np.testing.assert_allclose(behind[0, :2], [0.0, -5.0])
+    far = slot_approach(slot, np.array([-40.0, 0.0]), dt, cruise_speed=3.0, rate=k)  # 40 m behind
+    np.testing.assert_allclose(far[:5, 3], v + 3.0)  # catch-up capped at the cruise speed (3 > 2)
+    np.testing.assert_allclose(far[:, 1], 0.0)
 
 
 def test_path_clock_keeps_reference_time_while_the_vehicle_keeps_up_and_waits_otherwise():
