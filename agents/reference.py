@@ -119,11 +119,12 @@ def slot_approach(slot: np.ndarray, position: np.ndarray, dt: np.ndarray, cruise
     cruise's speed more. A follower off its slot then points at it instead of along the leader's
     heading, which from ahead of the slot or beside it a vehicle without brakes or sideways thrust
     does not turn out of within a horizon: one coasted to rest for 33 s 40 m ahead of its slot
-    (decisions D-M1). The target moves on, so the run does not slow to its end."""
+    (decisions D-M1). The run slows to its end as the vehicle coasts (D31): it arrives without the
+    excess speed it cannot brake off (at a constant speed it overshot and circled its slot)."""
     gap = float(np.linalg.norm(slot[0, :2] - position))
     v_slot = float(np.hypot(*slot[-1, 3:5]))
     speed = v_slot + min(rate * gap, max(v_slot, cruise_speed))
-    return WaypointPath([position, slot[-1, :2]], speed)(dt)
+    return WaypointPath([position, slot[-1, :2]], speed, arrival_rate=rate)(dt)
 
 
 def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.ndarray:

@@ -30,7 +30,6 @@ import numpy as np
 RANGE = 3.0  # the largest offset, in units, against one neighbour
 CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D51)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
-GROW = float("inf")  # m/s: how fast it may grow
 
 
 def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
@@ -73,5 +72,5 @@ class RightOfWay:
         """The goal moved by the offset, which never exceeds ``cap`` (the way left to a goal that
         holds: a vehicle that has arrived stays, the others go round it; decisions D-M2)."""
         need = clearing_offset(goal, neighbours, active, self.position, self.clearance, self.unit)
-        self.offset = min(float(np.clip(need, self.offset - RELAX * dt, self.offset + GROW * dt)), cap)
+        self.offset = min(max(need, self.offset - RELAX * dt), cap)
         return keep_right(goal, self.offset) if self.offset > 0 else goal

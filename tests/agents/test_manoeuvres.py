@@ -71,13 +71,17 @@ def test_slot_approach_runs_straight_at_the_slot_faster_by_what_the_gap_would_co
     dt = 0.1 * np.arange(21)
     slot = np.zeros((21, 6))
     slot[:, 0], slot[:, 3] = v * dt, v  # the slot moves east at 2 m/s from (0, 0)
-    behind = slot_approach(slot, np.array([0.0, -5.0]), dt, cruise_speed=v, rate=k)  # 5 m south of it
-    aim = slot[-1, :2] - [0.0, -5.0]
-    np.testing.assert_allclose(behind[:, 2], math.atan2(aim[1], aim[0]))  # pointing at the slot in 2 s
-    np.testing.assert_allclose(np.hypot(behind[:5, 3], behind[:5, 4]), v + k * 5.0)  # 2 m/s + 0.2/s * 5 m
-    np.testing.assert_allclose(behind[0, :2], [0.0, -5.0])
+    start = np.array([0.0, -10.0])  # 10 m south of it
+    run = slot_approach(slot, start, dt, cruise_speed=v, rate=k)
+    aim = slot[-1, :2] - start
+    np.testing.assert_allclose(run[:, 2], math.atan2(aim[1], aim[0]))  # pointing where the slot is in 2 s
+    np.testing.assert_allclose(run[0, :2], start)
+    speed = np.hypot(run[:, 3], run[:, 4])
+    assert speed[0] == pytest.approx(v + k * 10.0)  # the run's speed: 2 m/s and 0.2/s * 10 m
+    left = np.linalg.norm(aim) - np.linalg.norm(run[:, :2] - start, axis=1)
+    np.testing.assert_allclose(speed[1:], np.minimum(speed[0], k * left[1:]))  # slowing as it coasts to the end
     far = slot_approach(slot, np.array([-40.0, 0.0]), dt, cruise_speed=3.0, rate=k)  # 40 m behind
-    np.testing.assert_allclose(far[:5, 3], v + 3.0)  # catch-up capped at the cruise speed (3 > 2)
+    np.testing.assert_allclose(far[:5, 3], v + 3.0)  # the catch-up capped at the cruise speed (3 > 2)
     np.testing.assert_allclose(far[:, 1], 0.0)
 
 
