@@ -104,3 +104,28 @@ def test_a_leader_on_the_reference_keeps_reference_time():
     np.testing.assert_allclose(leader.goal(10.0, z_far), leader.cfg.reference(10.0 + 0.1 * np.arange(21)))
     swap = load_fleet("scenarios/swap8.toml")
     assert Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r")).path_clock is not None
+
+
+def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_way():
+    """v5: the leader's goal never moves aside (keep_right 0), the followers' does; a follower more
+    than APPROACH R_min from its slot points at it, one nearer tracks the slot itself (D-M1)."""
+    from agents.agent import _Known
+    from bus.codecs import Trajectory
+    from supervisor.scenario.fleet_config import APPROACH
+
+    sc = load_fleet("scenarios/v5.toml")
+    assert agent_config(sc, sc.leader, "tcp/127.0.0.1:1", "r").keep_right == 0.0
+    follower = Agent(agent_config(sc, 2, "tcp/127.0.0.1:1", "r"))
+    assert follower.cfg.keep_right == sc.r_min and follower.cfg.approach == APPROACH * sc.r_min
+    v = np.array([1.0, 1.0])  # the leader cruises north-east from the origin at sqrt(2) m/s
+    line = lambda t: np.column_stack([np.outer(t, v), np.full(len(t), np.pi / 4), np.tile(v, (len(t), 1)),  # noqa: E731
+                                      np.zeros(len(t))])
+    follower.leader_plan = _Known(Trajectory(line, 0.0, 10.0, 6), 0.0)
+    slot = np.array(sc.agents[1].slot)
+    near = follower.goal(0.0, np.array([*slot + [0.0, 5.0], np.pi / 4, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(near[:, :2], line(0.1 * np.arange(21))[:, :2] + slot)  # the slot itself
+    ahead = slot + 20.0 * v / np.linalg.norm(v)  # 20 m ahead of the slot, on the leader's heading
+    far = follower.goal(0.0, np.array([*ahead, np.pi / 4, 0.0, 0.0, 0.0]))
+    aim = 2.0 * v + slot - ahead  # where the slot is at the horizon's end
+    np.testing.assert_allclose(far[0, :2], ahead)
+    np.testing.assert_allclose(np.cos(far[:, 2] - np.arctan2(aim[1], aim[0])), 1.0)  # turned round to it
