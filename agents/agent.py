@@ -155,13 +155,15 @@ class Agent:
             tau = t if self.path_clock is None else self.path_clock(t, z0[:2], path)
             g = path(times - t + tau)
             gap = float(np.linalg.norm(g[0, :2] - z0[:2]))
-            if self.path_clock is not None:  # an own path ends in a hold: the most the goal moves aside (D-M2)
-                self.path_left = path.remaining(tau)
-            ended = path.remaining(tau) < HOME_RADIUS
-            if self.path_clock is not None and (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
-                # Head straight for the path's point: a vehicle without brakes or a sideways thrust
-                # cannot park beside a goal that points elsewhere (decisions D31).
-                g = WaypointPath([z0[:2], g[0, :2]], path.speed, arrival_rate=path.arrival_rate)(times - t)
+            if self.path_clock is not None:
+                self.path_left = path.remaining(tau)  # an own path ends in a hold: the most its goal moves aside
+                # ended for a vehicle whose nearest path point is the end (one past it too), before the
+                # path's slowing point gets there (decisions D-M3)
+                ended = path.remaining(max(tau, self.path_clock.progress)) < HOME_RADIUS
+                if (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
+                    # Head straight for the path's point: a vehicle without brakes or a sideways thrust
+                    # cannot park beside a goal that points elsewhere (decisions D31).
+                    g = WaypointPath([z0[:2], g[0, :2]], path.speed, arrival_rate=path.arrival_rate)(times - t)
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()

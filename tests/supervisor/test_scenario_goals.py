@@ -129,3 +129,20 @@ def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_
     aim = 2.0 * v + slot - ahead  # where the slot is at the horizon's end
     np.testing.assert_allclose(far[0, :2], ahead)
     np.testing.assert_allclose(np.cos(far[:, 2] - np.arctan2(aim[1], aim[0])), 1.0)  # turned round to it
+
+
+def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there():
+    """swap8's agent 1 flies west from (20, 0) to (-20, 0). 2 m past the end while its path's point,
+    slowing as the AUV coasts, is still 1 m short of it: its goal points back east at the point
+    (D-M3), not west along the path, which it could not turn out of without thrusting away."""
+    swap = load_fleet("scenarios/swap8.toml")
+    agent = Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r"))
+    path = agent.cfg.reference
+    t1 = next(t for t in np.arange(0.0, 60.0, 0.1) if path.remaining(t) < 1.0)
+    past = np.array([-22.0, 0.0, np.pi, 0.0, 0.0, 0.0])
+    for t in t1 - 0.1 * np.arange(5)[::-1]:  # the path clock finds its nearest point, the end
+        g = agent.goal(float(t), past)
+    assert path.remaining(float(t)) > 0.25  # the path's own time has not ended
+    np.testing.assert_allclose(g[0, :2], past[:2])  # a run from the vehicle ...
+    np.testing.assert_allclose(np.cos(g[:, 2]), 1.0)  # ... heading east, back to the point
+    assert g[-1, 0] > past[0]
