@@ -20,7 +20,7 @@ from supervisor.scenario.resolve import fleet_model, settings
 from supervisor.scenario.schema import FleetScenario, ScenarioError
 
 # A follower farther than this many R_min from its slot heads straight for it (decisions D-M1): at
-# one R_min it circled its slot, handed over at the speed of its catch-up
+# one R_min followers circled their slots, handed over at the speed of their catch-up
 APPROACH = 3.0
 
 
