@@ -104,3 +104,45 @@ def test_a_leader_on_the_reference_keeps_reference_time():
     np.testing.assert_allclose(leader.goal(10.0, z_far), leader.cfg.reference(10.0 + 0.1 * np.arange(21)))
     swap = load_fleet("scenarios/swap8.toml")
     assert Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r")).path_clock is not None
+
+
+def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_way():
+    """v5: the leader's goal never moves aside (keep_right 0), the followers' does; a follower more
+    than APPROACH R_min from its slot points at it, one nearer tracks the slot itself (D-M1)."""
+    from agents.agent import _Known
+    from bus.codecs import Trajectory
+    from supervisor.scenario.fleet_config import APPROACH
+
+    sc = load_fleet("scenarios/v5.toml")
+    assert agent_config(sc, sc.leader, "tcp/127.0.0.1:1", "r").keep_right == 0.0
+    follower = Agent(agent_config(sc, 2, "tcp/127.0.0.1:1", "r"))
+    assert follower.cfg.keep_right == sc.r_min and follower.cfg.approach == APPROACH * sc.r_min
+    v = np.array([1.0, 1.0])  # the leader cruises north-east from the origin at sqrt(2) m/s
+    line = lambda t: np.column_stack([np.outer(t, v), np.full(len(t), np.pi / 4), np.tile(v, (len(t), 1)),  # noqa: E731
+                                      np.zeros(len(t))])
+    follower.leader_plan = _Known(Trajectory(line, 0.0, 10.0, 6), 0.0)
+    slot = np.array(sc.agents[1].slot)
+    near = follower.goal(0.0, np.array([*slot + [0.0, 5.0], np.pi / 4, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(near[:, :2], line(0.1 * np.arange(21))[:, :2] + slot)  # the slot itself
+    ahead = slot + 20.0 * v / np.linalg.norm(v)  # 20 m ahead of the slot, on the leader's heading
+    far = follower.goal(0.0, np.array([*ahead, np.pi / 4, 0.0, 0.0, 0.0]))
+    aim = 2.0 * v + slot - ahead  # where the slot is at the horizon's end
+    np.testing.assert_allclose(far[0, :2], ahead)
+    np.testing.assert_allclose(np.cos(far[:, 2] - np.arctan2(aim[1], aim[0])), 1.0)  # turned round to it
+
+
+def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there():
+    """swap8's agent 1 flies west from (20, 0) to (-20, 0). 2 m past the end while its path's point,
+    slowing as the AUV coasts, is still 1 m short of it: its goal points back east at the point
+    (D-M3), not west along the path, which it could not turn out of without thrusting away."""
+    swap = load_fleet("scenarios/swap8.toml")
+    agent = Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r"))
+    path = agent.cfg.reference
+    t1 = next(t for t in np.arange(0.0, 60.0, 0.1) if path.remaining(t) < 1.0)
+    past = np.array([-22.0, 0.0, np.pi, 0.0, 0.0, 0.0])
+    for t in t1 - 0.1 * np.arange(5)[::-1]:  # the path clock finds its nearest point, the end
+        g = agent.goal(float(t), past)
+    assert path.remaining(float(t)) > 0.25  # the path's own time has not ended
+    np.testing.assert_allclose(g[0, :2], past[:2])  # a run from the vehicle ...
+    np.testing.assert_allclose(np.cos(g[:, 2]), 1.0)  # ... heading east, back to the point
+    assert g[-1, 0] > past[0]
