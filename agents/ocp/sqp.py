@@ -185,6 +185,10 @@ class DenseSqp:
         for it in range(opt.max_iter + 1):
             f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
+            if not (np.isfinite(f) and np.isfinite(gf).all() and np.isfinite(g).all() and np.isfinite(jg).all()):
+                # an overflow in the functions (e.g. the potential far outside its range): a failed
+                # solve, which the controller falls back from, never an exception that ends the agent
+                return SqpResult(w, lam_g, lam_x, False, "non-finite function values", it)
             viol = self._violation(w, g, lbx, ubx, lbg, ubg)
             stat = (np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0)
                     / max(1.0, np.max(np.abs(gf[self._scale]), initial=0.0)))
@@ -192,7 +196,10 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:
                 break
-            hc = self._convexified(*self._hess(w, p, lam_g))
+            (h,) = self._hess(w, p, lam_g)
+            if not np.isfinite(h).all():  # eigh would raise "Eigenvalues did not converge"
+                return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
+            hc = self._convexified(h)
             if self.ng:
                 a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
             else:

@@ -237,6 +237,17 @@ def test_an_infeasible_qp_fails_the_solve_with_its_status():
     assert res.status.startswith("QP failed: ") and "infeasib" in res.status
 
 
+@pytest.mark.parametrize("f,status", [(lambda w: ca.log(w[0]) + ca.sumsqr(w), "non-finite function values"),
+                                      (lambda w: ca.sumsqr(w) + w[1] ** 1.5, "non-finite Hessian")])
+def test_non_finite_values_fail_the_solve_instead_of_raising(f, status):
+    """log(0) = -inf at the start, and d2/dw1^2 of w1^1.5 at w1 = 0 is infinite while f and its
+    gradient there are finite: each is a failed solve (the controller falls back), not an exception."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    sqp = DenseSqp(w, p, f(w), w[0] + w[1])
+    res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -1.0), np.full(2, 1.0), np.zeros(1), np.zeros(1))
+    assert not res.success and res.status == status and res.iterations == 0
+
+
 def test_the_hessian_is_decomposed_over_the_curved_variables_only():
     """Variables that enter f and g linearly (the OCP's slacks) have no Hessian block: the SQP's Hessian
     covers the leading curved ones, and the convexified matrix has the eigenvalue floor on the rest."""
