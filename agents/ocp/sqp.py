@@ -71,6 +71,12 @@ def _derivatives(w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX) -> list[ca.Function]:
             ca.Function("sqp_fg", [w, p], [f, g])]
 
 
+def _finite(*values) -> bool:
+    """An overflow in the functions (e.g. a potential far outside its range) is a failed solve, which
+    the controller falls back from, never an exception that ends the agent."""
+    return all(np.isfinite(v).all() for v in values)
+
+
 class _Compiled:
     """A CasADi Function evaluated into preallocated numpy arrays (its buffer API):
     no DM conversion per call, which cost about as much as the evaluation."""
@@ -151,10 +157,13 @@ class DenseSqp:
         # and p stay zero: never passed.
         self._qp_call = _Compiled(qp)
 
-    def _convexified(self, h: np.ndarray) -> np.ndarray:
+    def _convexified(self, h: np.ndarray) -> np.ndarray | None:
         """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear
         variables' zero block gets the floor (as its zero eigenvalues would), so only the curved block
-        is decomposed (16 of 36 variables for the AUV at Np = 20)."""
+        is decomposed (16 of 36 variables for the AUV at Np = 20). None if it is not finite (eigh
+        would raise "Eigenvalues did not converge")."""
+        if not _finite(h):
+            return None
         vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
         floor = EIG_FLOOR * max(1.0, np.abs(vals).max())
         k = self._n_curved
@@ -185,9 +194,7 @@ class DenseSqp:
         for it in range(opt.max_iter + 1):
             f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
-            if not (np.isfinite(f) and np.isfinite(gf).all() and np.isfinite(g).all() and np.isfinite(jg).all()):
-                # an overflow in the functions (e.g. the potential far outside its range): a failed
-                # solve, which the controller falls back from, never an exception that ends the agent
+            if not _finite(f, gf, g, jg):
                 return SqpResult(w, lam_g, lam_x, False, "non-finite function values", it)
             viol = self._violation(w, g, lbx, ubx, lbg, ubg)
             stat = (np.max(np.abs(gf + jg.T @ lam_g + lam_x), initial=0.0)
@@ -196,10 +203,9 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:
                 break
-            (h,) = self._hess(w, p, lam_g)
-            if not np.isfinite(h).all():  # eigh would raise "Eigenvalues did not converge"
+            hc = self._convexified(*self._hess(w, p, lam_g))
+            if hc is None:
                 return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
-            hc = self._convexified(h)
             if self.ng:
                 a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
             else:
