@@ -160,7 +160,7 @@ class Agent:
             if self.path_clock is not None:
                 self.path_left = path.remaining(tau)  # an own path ends in a hold: the most its goal moves aside
                 # ended for a vehicle whose nearest path point is the end (one past it too), before the
-                # path's slowing point gets there (decisions D-M3)
+                # path's slowing point gets there (decisions D66)
                 ended = path.remaining(max(tau, self.path_clock.progress)) < HOME_RADIUS
                 if (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
                     # Head straight for the path's point: a vehicle without brakes or a sideways thrust

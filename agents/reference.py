@@ -119,7 +119,7 @@ def slot_approach(slot: np.ndarray, position: np.ndarray, dt: np.ndarray, cruise
     cruise's speed more. A follower off its slot then points at it instead of along the leader's
     heading, which from ahead of the slot or beside it a vehicle without brakes or sideways thrust
     does not turn out of within a horizon: one coasted to rest for 33 s 40 m ahead of its slot
-    (decisions D-M1). The run slows to its end as the vehicle coasts (D31): it arrives without the
+    (decisions D64). The run slows to its end as the vehicle coasts (D31): it arrives without the
     excess speed it cannot brake off (at a constant speed it overshot and circled its slot)."""
     gap = float(np.linalg.norm(slot[0, :2] - position))
     v_slot = float(np.hypot(*slot[-1, 3:5]))

@@ -70,7 +70,7 @@ class RightOfWay:
     def __call__(self, goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray, dt: float,
                  cap: float = np.inf) -> np.ndarray:
         """The goal moved by the offset, which never exceeds ``cap`` (the way left to a goal that
-        holds: a vehicle that has arrived stays, the others go round it; decisions D-M2)."""
+        holds: a vehicle that has arrived stays, the others go round it; decisions D65)."""
         need = clearing_offset(goal, neighbours, active, self.position, self.clearance, self.unit)
         self.offset = min(max(need, self.offset - RELAX * dt), cap)
         return keep_right(goal, self.offset) if self.offset > 0 else goal

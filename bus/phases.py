@@ -51,7 +51,7 @@ class Phases:
 def peak_rss_mb() -> float:
     """This process's peak resident memory so far: Linux's VmHWM, its own memory's high-water mark.
     Not ru_maxrss, which keeps the peak of the process image before exec: a child that subprocess
-    starts from a 170 MB launcher reported 170 MB (decisions D-C1)."""
+    starts from a 170 MB launcher reported 170 MB (decisions D58)."""
     try:
         with open("/proc/self/status") as f:
             return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:")) / 1024.0

@@ -1,4 +1,4 @@
-"""Agents forked from a pre-imported parent: `dnmpc up`'s way to start 20 of them at once (decisions D-C2).
+"""Agents forked from a pre-imported parent: `dnmpc up`'s way to start 20 of them at once (decisions D59).
 
 An agent started by exec spends about 0.5 s of CPU on its imports (numpy,
 casadi, pydantic, the agent's code) before it does anything; twenty at once on

@@ -19,7 +19,7 @@ from supervisor.scenario.gate import PLANT_STEP_S
 from supervisor.scenario.resolve import fleet_model, settings
 from supervisor.scenario.schema import FleetScenario, ScenarioError
 
-# A follower farther than this many R_min from its slot heads straight for it (decisions D-M1): at
+# A follower farther than this many R_min from its slot heads straight for it (decisions D64): at
 # one R_min followers circled their slots, handed over at the speed of their catch-up
 APPROACH = 3.0
 
@@ -70,7 +70,7 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, leas
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=model.constrained, silence_s=sc.supervisor_timeout,
         clock=LocalClock(a.clock.offset, a.clock.drift), lease_ms=lease_ms,
-        # the formation's leader has the right of way: its goal is the formation's reference (D-M1)
+        # the formation's leader has the right of way: its goal is the formation's reference (D64)
         keep_right=0.0 if agent_id == sc.leader else d.keep_right * sc.r_min,
         # only an agent's own goal waits for it: a leader on the scenario's reference keeps reference
         # time, as the formation examples were designed

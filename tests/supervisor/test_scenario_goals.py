@@ -108,7 +108,7 @@ def test_a_leader_on_the_reference_keeps_reference_time():
 
 def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_way():
     """v5: the leader's goal never moves aside (keep_right 0), the followers' does; a follower more
-    than APPROACH R_min from its slot points at it, one nearer tracks the slot itself (D-M1)."""
+    than APPROACH R_min from its slot points at it, one nearer tracks the slot itself (D64)."""
     from agents.agent import _Known
     from bus.codecs import Trajectory
     from supervisor.scenario.fleet_config import APPROACH
@@ -134,7 +134,7 @@ def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_
 def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there():
     """swap8's agent 1 flies west from (20, 0) to (-20, 0). 2 m past the end while its path's point,
     slowing as the AUV coasts, is still 1 m short of it: its goal points back east at the point
-    (D-M3), not west along the path, which it could not turn out of without thrusting away."""
+    (D66), not west along the path, which it could not turn out of without thrusting away."""
     swap = load_fleet("scenarios/swap8.toml")
     agent = Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r"))
     path = agent.cfg.reference
