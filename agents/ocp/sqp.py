@@ -44,6 +44,9 @@ MAX_BACKTRACKS = 30
 # below what the merit can resolve in double precision (costs are O(1e3)):
 # at a feasible point it means the point is stationary.
 NOISE = 1e-10
+# Stationarity below which the termination test tries the last full step's Hessian first: of the
+# crossing bench's tries above it, 3 in 325 ended the solve (decisions D-Q1).
+STALE_STATIONARITY = 1e-4
 
 
 FUNCTION_NAMES = ["sqp_eval", "sqp_hess", "sqp_fg"]
@@ -184,13 +187,41 @@ class DenseSqp:
             return 0.0
         return float(np.maximum(lbg - g, 0.0).sum() + np.maximum(g - ubg, 0.0).sum())
 
+    def _qp(self, hc, gf, g, jg, w, lbx, ubx, lbg, ubg):
+        """The QP's step d and multipliers (lam_g, lam_x) at w with Hessian hc; None if it failed."""
+        a_args = (jg.T, lbg - g, ubg - g) if self.ng else ((), (), ())  # A column-major, as CasADi stores it
+        d, _, lam_g, lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w)
+        if self._qp_call.failed():
+            return None
+        return d.ravel(), (lam_g.ravel() if self.ng else np.zeros(0)), lam_x.ravel()
+
+    @staticmethod
+    def _slope(gf, d, lam_g, nu, l1) -> tuple[float, float]:
+        """The merit's penalty weight raised to exceed the multipliers, and the l1 merit's directional
+        derivative along the QP step d."""
+        nu = max(nu, 1.1 * np.max(np.abs(lam_g), initial=0.0))
+        return nu, gf @ d - nu * l1
+
+    def _line_search(self, w, d, p, merit0, slope, nu, lbx, ubx, lbg, ubg):
+        """Armijo backtracking on the l1 merit: (alpha, the accepted point), or None."""
+        alpha = 1.0
+        for _ in range(MAX_BACKTRACKS):
+            trial = np.clip(w + alpha * d, lbx, ubx)
+            ft, gt = (v.ravel() for v in self._merit_eval(trial, p))
+            if float(ft[0]) + nu * self._l1(gt, lbg, ubg) <= merit0 + ARMIJO * alpha * min(slope, 0.0):
+                return alpha, trial
+            alpha *= 0.5
+        return None
+
     def solve(self, w0, p, lbx, ubx, lbg, ubg) -> SqpResult:
         opt = self.options
+        bounds = (lbx, ubx, lbg, ubg)
         w = np.clip(np.asarray(w0, dtype=float), lbx, ubx)
         lam_g = np.zeros(self.ng)
         lam_x = np.zeros(self.nw)
         nu = 1.0  # l1 penalty weight of the merit, raised to exceed the multipliers
         descended = False  # an Armijo step was taken: the merit is below the start's
+        stale = None  # the convexified Hessian of the last step, if it was a full one
         for it in range(opt.max_iter + 1):
             f, gf, g, jg = self._eval(w, p)
             f, gf, g = float(f.item()), gf.ravel(), g.ravel()
@@ -203,44 +234,45 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, True, "converged", it)
             if it == opt.max_iter:
                 break
+            l1 = self._l1(g, lbg, ubg)
+            feasible = viol <= opt.tol_pr
+            # After a full step to a nearly stationary point the last Hessian models it well enough to
+            # tell that no resolvable decrease is left (most solves end so), at the price of a QP, not
+            # a Hessian and its decomposition (decisions D-Q1); where it predicts a decrease, the exact
+            # Hessian's QP steps as before.
+            near = stale is not None and feasible and stat <= STALE_STATIONARITY
+            qp = self._qp(stale, gf, g, jg, w, *bounds) if near else None
+            if qp is not None and -self._slope(gf, qp[0], qp[1], nu, l1)[1] <= NOISE * max(1.0, abs(f)):
+                return SqpResult(w, qp[1], qp[2], True, "converged (no resolvable decrease)", it)
             hc = self._convexified(*self._hess(w, p, lam_g))
             if hc is None:
                 return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
-            if self.ng:
-                a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
-            else:
-                a_args = ((), (), ())
-            d, _, new_lam_g, new_lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w)
-            if self._qp_call.failed():
+            qp = self._qp(hc, gf, g, jg, w, *bounds)
+            if qp is None:
                 return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp_call.stats()['return_status']}", it)
-            d, new_lam_x = d.ravel(), new_lam_x.ravel()
-            new_lam_g = new_lam_g.ravel() if self.ng else lam_g
+            d, new_lam_g, new_lam_x = qp
             if abs(d).max() <= 1e-12 * (1.0 + abs(w).max()):
-                lam_g, lam_x = new_lam_g, new_lam_x
+                lam_g, lam_x, stale = new_lam_g, new_lam_x, None
                 continue  # no step: the next evaluation checks the KKT conditions
-            nu = max(nu, 1.1 * np.max(np.abs(new_lam_g), initial=0.0))
-            l1 = self._l1(g, lbg, ubg)
-            merit0 = f + nu * l1
-            slope = gf @ d - nu * l1  # directional derivative of the l1 merit along a QP step
-            if viol <= opt.tol_pr and -slope <= NOISE * max(1.0, abs(f)):
+            nu, slope = self._slope(gf, d, new_lam_g, nu, l1)
+            if feasible and -slope <= NOISE * max(1.0, abs(f)):
                 return SqpResult(w, new_lam_g, new_lam_x, True, "converged (no resolvable decrease)", it)
-            alpha, accepted = 1.0, False
-            for _ in range(MAX_BACKTRACKS):
-                trial = np.clip(w + alpha * d, lbx, ubx)
-                ft, gt = (v.ravel() for v in self._merit_eval(trial, p))
-                if float(ft[0]) + nu * self._l1(gt, lbg, ubg) <= merit0 + ARMIJO * alpha * min(slope, 0.0):
-                    accepted = True
-                    break
-                alpha *= 0.5
-            if not accepted:
-                if viol <= opt.tol_pr and stat <= opt.tol_du_kink:
-                    return SqpResult(w, lam_g, lam_x, True, f"stalled at a kink (stationarity {stat:.1e})", it)
-                if viol <= opt.tol_pr and descended:
-                    return SqpResult(w, lam_g, lam_x, True, f"stalled after descent (stationarity {stat:.1e})", it)
-                return SqpResult(w, lam_g, lam_x, False, "line search failed", it)
-            w, descended = trial, True
+            step = self._line_search(w, d, p, f + nu * l1, slope, nu, *bounds)
+            if step is None:
+                return self._stalled(w, lam_g, lam_x, feasible, stat, descended, it)
+            (alpha, w), descended = step, True
             lam_g = (1 - alpha) * lam_g + alpha * new_lam_g
             lam_x = (1 - alpha) * lam_x + alpha * new_lam_x
+            stale = hc if alpha == 1.0 else None
         if viol <= opt.tol_pr and (stat <= opt.tol_du_kink or descended):
             return SqpResult(w, lam_g, lam_x, True, f"maximum iterations (stationarity {stat:.1e})", opt.max_iter)
         return SqpResult(w, lam_g, lam_x, False, "maximum iterations", opt.max_iter)
+
+    def _stalled(self, w, lam_g, lam_x, feasible, stat, descended, it) -> SqpResult:
+        """A line search that found no Armijo step: at a kink or after descent a feasible iterate is taken
+        (decisions D30, D50), anything else fails."""
+        if feasible and stat <= self.options.tol_du_kink:
+            return SqpResult(w, lam_g, lam_x, True, f"stalled at a kink (stationarity {stat:.1e})", it)
+        if feasible and descended:
+            return SqpResult(w, lam_g, lam_x, True, f"stalled after descent (stationarity {stat:.1e})", it)
+        return SqpResult(w, lam_g, lam_x, False, "line search failed", it)

@@ -1,0 +1,46 @@
+"""The dense SQP's own economies (agents/ocp/sqp.py), each against the SQP without it."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from agents.ocp import sqp as sqp_module
+from agents.ocp.sqp import DenseSqp, _Compiled
+
+
+def _counting(sqp: DenseSqp) -> list[str]:
+    """The names of the SQP's Hessian and QP calls, in order, from now on."""
+    calls = []
+
+    class Counted(_Compiled):
+        def __call__(self, *args):
+            calls.append(self.function.name())
+            return super().__call__(*args)
+
+    sqp._hess.__class__ = sqp._qp_call.__class__ = Counted
+    return calls
+
+
+def test_the_termination_test_after_a_full_step_reuses_the_last_hessian(monkeypatch):
+    """A smooth problem with its constraint active at the optimum: the solve ends by the test that no
+    resolvable decrease is left, done with the last step's Hessian (decisions D-Q1). It ends at the
+    same point as the test with a fresh Hessian, which costs one Hessian more."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    f = (w[0] - 1) ** 2 + (w[1] - 2) ** 2 + 0.1 * w[0] ** 4 + 0.1 * ca.exp(w[1])
+    args = (np.array([0.5, 1.0]), np.zeros(0), np.full(2, -10.0), np.full(2, 10.0), np.array([-np.inf]),
+            np.array([1.9]))
+    sqp = DenseSqp(w, p, f, w[0] + w[1])
+    calls = _counting(sqp)
+    res = sqp.solve(*args)
+    assert res.success and res.status == "converged (no resolvable decrease)"
+    assert calls.count("sqp_hess") == res.iterations and calls[-2:] == ["sqp_qp", "sqp_qp"]
+    monkeypatch.setattr(sqp_module, "STALE_STATIONARITY", 0.0)  # the test with a fresh Hessian only
+    exact = DenseSqp(w, p, f, w[0] + w[1])
+    exact_calls = _counting(exact)
+    ref = exact.solve(*args)
+    assert ref.status == res.status and ref.iterations == res.iterations
+    np.testing.assert_array_equal(res.w, ref.w)
+    assert exact_calls.count("sqp_hess") == res.iterations + 1
+    assert res.w.sum() == pytest.approx(1.9, abs=1e-9)  # the constraint holds with equality
