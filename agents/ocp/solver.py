@@ -21,7 +21,7 @@ import numpy as np
 from agents.ocp.codegen import Codegen
 from agents.ocp.nlp import transcribe
 from agents.ocp.problem import OcpProblem, StepParams
-from agents.ocp.sqp import DenseSqp, SqpOptions
+from agents.ocp.sqp import Buffered, DenseSqp, SqpOptions
 
 # Constraint residual accepted as feasible after a solve: well above the
 # solvers' own primal tolerance (1e-6), far below any physical margin.
@@ -70,7 +70,8 @@ class OcpSolver:
                 self._solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.w, "p": nlp.p, "f": nlp.cost, "g": nlp.g},
                                          _IPOPT_OPTIONS)
         self.terminal_law = nlp.terminal_law
-        self._trajectory = nlp.trajectory
+        # through its buffer: the DM call cost 330 us of CPU against 54, twice per solve (decisions D-Q2)
+        self._trajectory = Buffered(nlp.trajectory)
         self._n_box, self._n_terminal, self._n_slack, self._rows = nlp.n_box, nlp.n_terminal, nlp.n_slack, nlp.rows
         self._lbx, self._ubx = nlp.lbx, nlp.ubx
         self.n_params = nlp.p.size1()
@@ -101,11 +102,10 @@ class OcpSolver:
         pb, mdl = self.problem, self.problem.model
         rows = self._rows
         rho_x = np.zeros(pb.Np + 1) if sp.rho_x is None else np.asarray(sp.rho_x, dtype=float)
-        lo = [mdl.x_lower[rows] + rho_x[k] for k in range(1, pb.Np + 1)]
-        hi = [mdl.x_upper[rows] - rho_x[k] for k in range(1, pb.Np + 1)]
-        lo.append(np.full(self._n_terminal, -np.inf))
-        hi.append(np.full(self._n_terminal, pb.terminal_level or 0.0))
-        return np.concatenate(lo), np.concatenate(hi)
+        lo = (mdl.x_lower[rows] + rho_x[1:, None]).ravel()  # step by step, k = 1..Np
+        hi = (mdl.x_upper[rows] - rho_x[1:, None]).ravel()
+        return (np.concatenate([lo, np.full(self._n_terminal, -np.inf)]),
+                np.concatenate([hi, np.full(self._n_terminal, pb.terminal_level or 0.0)]))
 
     def bounds(self, sp: StepParams) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the softened rows g: upper rows (boxes, terminal set), then lower rows (boxes)."""

@@ -80,7 +80,7 @@ def _finite(*values) -> bool:
     return all(np.isfinite(v).all() for v in values)
 
 
-class _Compiled:
+class Buffered:
     """A CasADi Function evaluated into preallocated numpy arrays (its buffer API):
     no DM conversion per call, which cost about as much as the evaluation."""
 
@@ -150,7 +150,7 @@ class DenseSqp:
             # a cold cache: compile for later (or now) and differentiate here meanwhile
             functions = load(k, FUNCTION_NAMES) or submit(k, fg, derivatives, FUNCTION_NAMES, mode)
         functions = functions or derivatives(fg)
-        self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
+        self._eval, self._hess, self._merit_eval = (Buffered(fn) for fn in functions)
         self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
         with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
         qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
@@ -158,7 +158,7 @@ class DenseSqp:
         # The QP through the buffer API as well: its dict call converted seven arrays to DM and
         # back, 0.46 ms of CPU per QP against 0.15 (decisions D53). Its inputs x0, lam_x0, lam_a0, q
         # and p stay zero: never passed.
-        self._qp_call = _Compiled(qp)
+        self._qp_call = Buffered(qp)
 
     def _convexified(self, h: np.ndarray) -> np.ndarray | None:
         """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear

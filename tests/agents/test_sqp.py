@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from agents.ocp import sqp as sqp_module
-from agents.ocp.sqp import DenseSqp, _Compiled
+from agents.ocp.sqp import Buffered, DenseSqp
 
 
 def _counting(sqp: DenseSqp) -> list[str]:
     """The names of the SQP's Hessian and QP calls, in order, from now on."""
     calls = []
 
-    class Counted(_Compiled):
+    class Counted(Buffered):
         def __call__(self, *args):
             calls.append(self.function.name())
             return super().__call__(*args)
