@@ -8,10 +8,7 @@ at the optimum (docs/decisions.md D29).
 
 from __future__ import annotations
 
-import os
-import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -29,7 +26,7 @@ FEASIBILITY_TOL = 1e-5
 
 
 class SolverKind(StrEnum):
-    sqp = "sqp"  # agents/ocp/sqp.py with qpOASES: the default, chosen by `dnmpc bench solver`
+    sqp = "sqp"  # agents/ocp/sqp.py with DAQP: the default, chosen by `dnmpc bench solver`
     ipopt = "ipopt"  # IPOPT with its default options: the benchmark baseline
 
 
@@ -62,13 +59,12 @@ class OcpSolver:
         self.problem = problem
         self.kind = SolverKind(kind)
         nlp = transcribe(problem)
-        with _stdout_to_stderr():  # qpOASES prints its licence banner on stdout when built
-            if self.kind is SolverKind.sqp:
-                self._solver = DenseSqp(nlp.w, nlp.p, nlp.cost, nlp.g, sqp or SqpOptions(),
-                                        n_scale=problem.Nc * problem.model.m, codegen=codegen)
-            else:
-                self._solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.w, "p": nlp.p, "f": nlp.cost, "g": nlp.g},
-                                         _IPOPT_OPTIONS)
+        if self.kind is SolverKind.sqp:
+            self._solver = DenseSqp(nlp.w, nlp.p, nlp.cost, nlp.g, sqp or SqpOptions(),
+                                    n_scale=problem.Nc * problem.model.m, codegen=codegen)
+        else:
+            self._solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.w, "p": nlp.p, "f": nlp.cost, "g": nlp.g},
+                                     _IPOPT_OPTIONS)
         self.terminal_law = nlp.terminal_law
         # through its buffer: the DM call cost 330 us of CPU against 54, twice per solve (decisions D-Q2)
         self._trajectory = Buffered(nlp.trajectory)
@@ -188,21 +184,6 @@ class OcpSolver:
             cost=float(cost.item()), J=float(J.item()), phi=float(phi.item()), max_violation=viol,
             slack=float(np.max(w[nu:], initial=0.0)),
         )
-
-
-@contextmanager
-def _stdout_to_stderr():
-    """Send what C++ code writes to file descriptor 1 to stderr for a while
-    (stdout carries `--json` output and must hold nothing else)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 def _shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""A small dense SQP for the agent OCP: exact Hessian, eigen-reflected, qpOASES, l1 merit.
+"""A small dense SQP for the agent OCP: exact Hessian, eigen-reflected, DAQP, l1 merit.
 
 Why not CasADi's sqpmethod (docs/decisions.md D9): with the exact Hessian
 its QPs are indefinite near a collision course; its convexification either
@@ -34,6 +34,7 @@ import numpy as np
 
 from agents.ocp.codegen import Codegen, default_mode, load, submit
 from agents.ocp.codegen import key as codegen_key
+from agents.ocp.qp import DenseQp
 
 # Eigenvalue floor relative to the largest |eigenvalue|: keeps the QP
 # strictly convex with a condition number at most 1e8.
@@ -103,14 +104,6 @@ class Buffered:
         # column-major (CasADi) to numpy shapes; copies, so callers may keep them
         return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes, strict=True)]
 
-    def failed(self) -> bool:
-        """The last call returned an error (a QP that did not succeed): stats() says which."""
-        return self._buf.ret() != 0
-
-    def stats(self) -> dict:
-        """The function's statistics of the last call (a QP's return status)."""
-        return self._buf.stats()
-
 
 @dataclass(frozen=True)
 class SqpOptions:
@@ -152,13 +145,7 @@ class DenseSqp:
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (Buffered(fn) for fn in functions)
         self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
-        with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
-        qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
-                      {"printLevel": "none", "error_on_fail": False})
-        # The QP through the buffer API as well: its dict call converted seven arrays to DM and
-        # back, 0.46 ms of CPU per QP against 0.15 (decisions D53). Its inputs x0, lam_x0, lam_a0, q
-        # and p stay zero: never passed.
-        self._qp_call = Buffered(qp)
+        self._qp_solver = DenseQp(self.nw, self.ng)
 
     def _convexified(self, h: np.ndarray) -> np.ndarray | None:
         """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear
@@ -189,11 +176,7 @@ class DenseSqp:
 
     def _qp(self, hc, gf, g, jg, w, lbx, ubx, lbg, ubg):
         """The QP's step d and multipliers (lam_g, lam_x) at w with Hessian hc; None if it failed."""
-        a_args = (jg.T, lbg - g, ubg - g) if self.ng else ((), (), ())  # A column-major, as CasADi stores it
-        d, _, lam_g, lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w)
-        if self._qp_call.failed():
-            return None
-        return d.ravel(), (lam_g.ravel() if self.ng else np.zeros(0)), lam_x.ravel()
+        return self._qp_solver.solve(hc, gf, jg, lbg - g, ubg - g, lbx - w, ubx - w)
 
     @staticmethod
     def _slope(gf, d, lam_g, nu, l1) -> tuple[float, float]:
@@ -249,7 +232,7 @@ class DenseSqp:
                 return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
             qp = self._qp(hc, gf, g, jg, w, *bounds)
             if qp is None:
-                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp_call.stats()['return_status']}", it)
+                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp_solver.status}", it)
             d, new_lam_g, new_lam_x = qp
             if abs(d).max() <= 1e-12 * (1.0 + abs(w).max()):
                 lam_g, lam_x, stale = new_lam_g, new_lam_x, None

@@ -229,7 +229,7 @@ def test_problem_validation_names_field(field, kwargs, match):
 
 
 def test_an_infeasible_qp_fails_the_solve_with_its_status():
-    """w0 + w1 = 1 with |w| <= 0.1: the first QP is infeasible, and the SQP says so (qpOASES' status)."""
+    """w0 + w1 = 1 with |w| <= 0.1: the first QP is infeasible, and the SQP says so (DAQP's status)."""
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
     sqp = DenseSqp(w, p, ca.sumsqr(w), w[0] + w[1])
     res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -0.1), np.full(2, 0.1), np.ones(1), np.ones(1))

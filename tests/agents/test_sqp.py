@@ -11,15 +11,17 @@ from agents.ocp.sqp import Buffered, DenseSqp
 
 
 def _counting(sqp: DenseSqp) -> list[str]:
-    """The names of the SQP's Hessian and QP calls, in order, from now on."""
+    """The SQP's Hessian evaluations ("hess") and QPs ("qp"), in order, from now on."""
     calls = []
 
     class Counted(Buffered):
         def __call__(self, *args):
-            calls.append(self.function.name())
+            calls.append("hess")
             return super().__call__(*args)
 
-    sqp._hess.__class__ = sqp._qp_call.__class__ = Counted
+    sqp._hess.__class__ = Counted
+    solve = sqp._qp_solver.solve
+    sqp._qp_solver.solve = lambda *args: calls.append("qp") or solve(*args)
     return calls
 
 
@@ -35,12 +37,12 @@ def test_the_termination_test_after_a_full_step_reuses_the_last_hessian(monkeypa
     calls = _counting(sqp)
     res = sqp.solve(*args)
     assert res.success and res.status == "converged (no resolvable decrease)"
-    assert calls.count("sqp_hess") == res.iterations and calls[-2:] == ["sqp_qp", "sqp_qp"]
+    assert calls.count("hess") == res.iterations and calls[-2:] == ["qp", "qp"]
     monkeypatch.setattr(sqp_module, "STALE_STATIONARITY", 0.0)  # the test with a fresh Hessian only
     exact = DenseSqp(w, p, f, w[0] + w[1])
     exact_calls = _counting(exact)
     ref = exact.solve(*args)
     assert ref.status == res.status and ref.iterations == res.iterations
     np.testing.assert_array_equal(res.w, ref.w)
-    assert exact_calls.count("sqp_hess") == res.iterations + 1
+    assert exact_calls.count("hess") == res.iterations + 1
     assert res.w.sum() == pytest.approx(1.9, abs=1e-9)  # the constraint holds with equality
