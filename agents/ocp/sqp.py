@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.linalg.lapack import dsyevd
 
 from agents.ocp.codegen import Codegen, default_mode, load, submit
 from agents.ocp.codegen import key as codegen_key
@@ -145,21 +146,27 @@ class DenseSqp:
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (Buffered(fn) for fn in functions)
         self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
+        self._linear = np.arange(self._n_curved, self.nw)
         self._qp_solver = DenseQp(self.nw, self.ng)
 
     def _convexified(self, h: np.ndarray) -> np.ndarray | None:
         """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear
         variables' zero block gets the floor (as its zero eigenvalues would), so only the curved block
-        is decomposed (16 of 36 variables for the AUV at Np = 20). None if it is not finite (eigh
-        would raise "Eigenvalues did not converge")."""
+        is decomposed (16 of 36 variables for the AUV at Np = 20). None if it is not finite (the
+        eigensolver would not converge)."""
         if not _finite(h):
             return None
-        vals, vecs = np.linalg.eigh(0.5 * (h + h.T))
-        floor = EIG_FLOOR * max(1.0, np.abs(vals).max())
+        # LAPACK's dsyevd on the lower triangle: CasADi's Hessian is symmetric to the bit, and numpy's
+        # eigh cost 0.5 (h + h') and its wrapper's checks on top (decisions D-Q4)
+        vals, vecs, info = dsyevd(h, lower=1)
+        if info != 0:
+            return None
+        absvals = np.abs(vals)
+        floor = EIG_FLOOR * max(1.0, absvals.max())
         k = self._n_curved
         hc = np.zeros((self.nw, self.nw))
-        hc[:k, :k] = (vecs * np.maximum(np.abs(vals), floor)) @ vecs.T
-        hc[range(k, self.nw), range(k, self.nw)] = floor
+        hc[:k, :k] = (vecs * np.maximum(absvals, floor)) @ vecs.T
+        hc[self._linear, self._linear] = floor
         return hc
 
     @staticmethod
