@@ -46,3 +46,22 @@ def test_the_termination_test_after_a_full_step_reuses_the_last_hessian(monkeypa
     np.testing.assert_array_equal(res.w, ref.w)
     assert exact_calls.count("hess") == res.iterations + 1
     assert res.w.sum() == pytest.approx(1.9, abs=1e-9)  # the constraint holds with equality
+
+
+def test_the_working_bound_keeps_the_reduced_hessian_and_newtons_convergence(monkeypatch):
+    """f = -10 w0^2 + 10 w0 w1 + (w1 - 1)^4 + w1^2 with w0 <= 1: the Hessian is indefinite everywhere,
+    but at the bound the reduced Hessian (the w1 block) is positive. Adding rho e0 e0' keeps it, so the
+    steps are Newton's on w1 (decisions D-Q5); reflecting the eigenvalues changes it and the
+    convergence is slower. Both end at the root of 10 + 4 (w1 - 1)^3 + 2 w1 = 0."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    f = -10 * w[0] ** 2 + 10 * w[0] * w[1] + (w[1] - 1) ** 4 + w[1] ** 2
+    args = (np.array([1.0, 0.5]), np.zeros(0), np.full(2, -10.0), np.array([1.0, 10.0]), np.zeros(0), np.zeros(0))
+    roots = np.roots([4.0, -12.0, 14.0, 6.0])  # 4 (w1 - 1)^3 + 2 w1 + 10, expanded
+    w1 = roots[np.abs(roots.imag) < 1e-12].real.item()
+    kept = DenseSqp(w, p, f, ca.SX(0, 1)).solve(*args)
+    monkeypatch.setattr(sqp_module, "AUGMENT_RHO", ())  # reflection only
+    reflected = DenseSqp(w, p, f, ca.SX(0, 1)).solve(*args)
+    assert kept.success and reflected.success
+    np.testing.assert_allclose(kept.w, [1.0, w1], atol=1e-6)  # stationarity 1e-6 of |grad f| = 10, curvature 24
+    np.testing.assert_allclose(reflected.w, [1.0, w1], atol=1e-5)
+    assert kept.iterations < reflected.iterations
