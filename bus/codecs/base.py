@@ -86,16 +86,15 @@ class Codec(ABC):
         return self._decode(self.check_payload(payload, len(times), n), times, n)
 
     def pack(self, np_: int, n: int, *arrays: np.ndarray) -> bytes:
-        segs = self.layout(np_, n)
         out = []
-        for (dt, count), a in zip(segs, arrays, strict=True):
-            with np.errstate(over="ignore"):  # an overflow becomes inf, rejected just below
+        with np.errstate(over="ignore"):  # an overflow becomes inf, rejected just below (one context: a tenth of it)
+            for (dt, count), a in zip(self.layout(np_, n), arrays, strict=True):
                 a = np.asarray(a, dtype=dt).ravel()
-            if a.size != count:
-                raise CodecError(f"{self.spec}: segment of {a.size} numbers, expected {count}")
-            if not np.all(np.isfinite(a)):
-                raise CodecError(f"{self.spec}: value out of range of {np.dtype(dt).name}")
-            out.append(a.tobytes())
+                if a.size != count:
+                    raise CodecError(f"{self.spec}: segment of {a.size} numbers, expected {count}")
+                if not np.isfinite(a).all():
+                    raise CodecError(f"{self.spec}: value out of range of {np.dtype(dt).name}")
+                out.append(a.tobytes())
         return b"".join(out)
 
 
@@ -105,9 +104,9 @@ def check_input(times, states) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(states, dtype=float)
     if t.ndim != 1 or x.ndim != 2 or x.shape[0] != t.size or t.size == 0:
         raise CodecError(f"states must be (len(times), n), got times {t.shape}, states {x.shape}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+    if not (np.isfinite(t).all() and np.isfinite(x).all()):
         raise CodecError("times and states must be finite")
-    if t.size > 1 and np.any(np.diff(t) <= 0):
+    if t.size > 1 and (t[1:] <= t[:-1]).any():
         raise CodecError("times must be strictly increasing")
     return t, x
 

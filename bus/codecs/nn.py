@@ -17,6 +17,8 @@ benchmarks/results/codecs.json and docs/decisions.md).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from bus.codecs.base import Codec, Trajectory, check_input, unit_time
@@ -86,15 +88,28 @@ def train_hidden(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     return q[:h].copy(), q[h:].copy()
 
 
+# np.linalg.solve's own gufuncs, called without its per-call checks and error-state context, which cost
+# two thirds of a small fit's solve (decisions D-E1); same LAPACK routine, same bits. A singular system
+# gives NaN where np.linalg.solve raises: a residual that is not finite rejects the LM step that made it.
+_SOLVE, _SOLVE1 = np.linalg._umath_linalg.solve, np.linalg._umath_linalg.solve1
+
+
 def _projected_residuals(P: np.ndarray, s: np.ndarray, xn: np.ndarray) -> np.ndarray:
     """The fit's residuals, one row per set of hidden weights P[i] = (a, b), each with its output
     layer solved: batched, so the Jacobian's 2H + 1 fits cost one numpy call, not 2H + 1."""
     h = P.shape[1] // 2
-    feats = np.tanh(s[None, :, None] * P[:, None, :h] + P[:, None, h:])
-    phi = np.concatenate([feats, np.ones((P.shape[0], s.size, 1))], axis=2)
+    phi = np.ones((P.shape[0], s.size, h + 1))
+    phi[:, :, :h] = np.tanh(s[None, :, None] * P[:, None, :h] + P[:, None, h:])
     phit = phi.transpose(0, 2, 1)
-    sol = np.linalg.solve(phit @ phi + RIDGE * np.eye(h + 1), phit @ xn)
-    return (phi @ sol - xn).reshape(P.shape[0], -1)
+    sol = _SOLVE(phit @ phi + _ridge(h + 1), phit @ xn, signature="dd->d")
+    r = phi @ sol
+    r -= xn
+    return r.reshape(P.shape[0], -1)
+
+
+@functools.cache
+def _ridge(k: int) -> np.ndarray:  # built once per size: np.eye cost a tenth of a small fit
+    return RIDGE * np.eye(k)
 
 
 # Levenberg-Marquardt damping: start, bounds, and the factors of a rejected / accepted step.
@@ -109,26 +124,33 @@ LM_ITERATIONS = 2
 def train_hidden_lm(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
     """Variable-projection Levenberg-Marquardt on the hidden weights, numpy only: the same
     problem as train_hidden, without torch in the process. Never returns a worse fit."""
+    with np.errstate(all="ignore"):  # once: a NaN or inf is caught where it matters, as a fit not finite
+        p = _train_lm(s, xn, np.concatenate([a, b]).astype(float), iterations)
+    h = a.size
+    return p[:h].copy(), p[h:].copy()
+
+
+def _train_lm(s, xn, p, iterations: int) -> np.ndarray:
     lam, lam_min, lam_max, up, down = LM_DAMPING
-    p = np.concatenate([a, b]).astype(float)
     r = _projected_residuals(p[None], s, xn)[0]
     cost = r @ r
     eye = np.eye(p.size)
     for _ in range(iterations):
         J = ((_projected_residuals(p + FD_STEP * eye, s, xn) - r) / FD_STEP).T
-        A, g = J.T @ J, J.T @ r
+        A, minus_g = J.T @ J, -(J.T @ r)
+        scaling = np.diag(np.diag(A)) + 1e-12 * eye
         while lam <= lam_max:
-            step = np.linalg.solve(A + lam * (np.diag(np.diag(A)) + 1e-12 * eye), -g)
-            r_new = _projected_residuals((p + step)[None], s, xn)[0]
-            if np.isfinite(r_new).all() and r_new @ r_new < cost:
-                p, r, cost = p + step, r_new, r_new @ r_new
+            trial = p + _SOLVE1(A + lam * scaling, minus_g, signature="dd->d")
+            r_new = _projected_residuals(trial[None], s, xn)[0]
+            cost_new = r_new @ r_new
+            if cost_new < cost and np.isfinite(r_new).all():
+                p, r, cost = trial, r_new, cost_new
                 lam = max(lam * down, lam_min)
                 break
             lam *= up
         else:
             break  # no step decreases the fit: a (local) minimum
-    h = a.size
-    return p[:h].copy(), p[h:].copy()
+    return p
 
 
 class NNCodec(Codec):
