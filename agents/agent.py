@@ -122,19 +122,18 @@ class Agent:
             return
         self.counts["received"] += 1
         known = _Known(_trajectory(pkt.plan, pkt.offset), sent)
-        if pkt.agent_id in self.cfg.neighbours:
-            old = self.plans.get(pkt.agent_id)
-            if old is None or old.stamp < known.stamp:
-                self.plans[pkt.agent_id] = known
-        candidates = []
+        old = self.plans.get(pkt.agent_id)
+        if old is None or old.stamp < known.stamp:
+            self.plans[pkt.agent_id] = known
+        candidates = []  # the leader's plan: its own packet, decoded just above, or a relay, decoded if newer
         if pkt.agent_id == self.cfg.leader:
-            candidates.append((pkt.plan, 1, pkt.offset))
+            candidates.append((pkt.plan, 1, pkt.offset, known))
         if pkt.relay is not None and pkt.relay.origin == self.cfg.leader:
-            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset))
-        for plan, hops, offset in candidates:
+            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset, None))
+        for plan, hops, offset, decoded in candidates:
             stamp = plan.stamp - offset
             if self.leader_plan is None or stamp > self.leader_plan.stamp:
-                self.leader_plan = _Known(_trajectory(plan, offset), stamp)
+                self.leader_plan = decoded or _Known(_trajectory(plan, offset), stamp)
                 self.leader_packet_plan = (plan, hops, offset)
 
     def slots_at(self, t: float) -> dict[int, tuple[float, float]]:

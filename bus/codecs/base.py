@@ -65,19 +65,29 @@ class Codec(ABC):
 
     def check_payload(self, payload: bytes, np_: int, n: int) -> list[np.ndarray]:
         """Split ``payload`` into its segments; reject a wrong size or non-finite numbers."""
-        expected = self.payload_size(np_, n)
+        layout = self.layout(np_, n)
+        runs: list[tuple[str, list[int]]] = []  # consecutive segments of one dtype: read and checked as one
+        for dt, count in layout:
+            if runs and runs[-1][0] == dt:
+                runs[-1][1].append(count)
+            else:
+                runs.append((dt, [count]))
+        expected = sum(np.dtype(dt).itemsize * sum(counts) for dt, counts in runs)
         if len(payload) != expected:
             raise CodecError(
                 f"{self.spec}: payload has {len(payload)} bytes, expected {expected} for np={np_}, n={n}"
             )
         parts, offset = [], 0
-        for dt, count in self.layout(np_, n):
-            part = np.frombuffer(payload, dtype=dt, count=count, offset=offset)
-            offset += part.nbytes
-            parts.append(part.astype(np.float64))  # an inf or NaN stays one
-        # One check of every number: per segment it cost about half of a decode (a packet per neighbour).
-        if not np.isfinite(np.concatenate(parts)).all():
-            raise CodecError(f"{self.spec}: payload holds non-finite numbers")
+        for dt, counts in runs:
+            run = np.frombuffer(payload, dtype=dt, count=sum(counts), offset=offset)
+            offset += run.nbytes
+            run = run.astype(np.float64)  # an inf or NaN stays one
+            if not np.isfinite(run).all():
+                raise CodecError(f"{self.spec}: payload holds non-finite numbers")
+            start = 0
+            for count in counts:
+                parts.append(run[start:start + count])
+                start += count
         return parts
 
     def decode(self, payload: bytes, times: np.ndarray, n: int) -> Trajectory:

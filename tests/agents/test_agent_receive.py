@@ -50,3 +50,19 @@ def test_a_packet_without_its_crc_needs_a_keyed_run():
     keyed.receive(plan_packet(neighbour, t0=0.1), now=0.1)  # with a CRC: checked, taken
     assert keyed.rejections.total == 0 and set(keyed.plans) == {neighbour}
     assert keyed.plans[neighbour].stamp == 0.1
+
+
+def test_the_leaders_packet_is_decoded_once_and_kept_as_its_plan():
+    """Agent 2 hears the leader directly: its packet's plan is the neighbour's plan and the leader's plan
+    both, one decoded trajectory; an older packet from it replaces neither."""
+    sc = load_fleet("scenarios/v5.toml")
+    cfg = agent_config(sc, 2, "tcp/127.0.0.1:1", "r")
+    assert cfg.leader in cfg.neighbours
+    agent = Agent(cfg)
+    agent.receive(plan_packet(cfg.leader, t0=0.2), now=0.2)
+    held = agent.plans[cfg.leader]
+    assert agent.leader_plan is held and held.stamp == 0.2
+    assert agent.leader_packet_plan[1] == 1  # heard directly: one hop
+    np.testing.assert_array_equal(held.traj(0.2 + 0.1 * np.arange(21)), np.ones((21, 6)))
+    agent.receive(plan_packet(cfg.leader, t0=0.1), now=0.2)
+    assert agent.plans[cfg.leader] is held and agent.leader_plan is held
