@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,8 +46,8 @@ class VehicleModel:
     state_is_output: bool = False
     coast_rate: float | None = None  # 1/s: how fast the speed decays without thrust (linear drag); None: unknown
 
-    @property
-    def nz(self) -> int:
+    @functools.cached_property
+    def nz(self) -> int:  # asked several times per agent step; CasADi's answer costs a few microseconds
         return int(self.output.size1_out(0))
 
     def safe_input(self) -> np.ndarray:

@@ -60,6 +60,7 @@ class Plants:
         self.min_sep, self.collisions, self.violations = math.inf, 0, 0
         self._groups = _groups(specs)
         self._pairs = np.triu_indices(len(specs), 1)
+        self._position = [(p.id, list(p.plant.position)) for p in specs]  # the planar position's rows of x
         boxed = [p for p in specs if p.constrained]  # the constrained rows of every state, end to end
         self._boxed = [(p.id, list(p.constrained)) for p in boxed]
         self._lower = np.concatenate([p.x_lower[list(p.constrained)] - 1e-6 for p in boxed] or [[]])
@@ -70,8 +71,10 @@ class Plants:
         return safe_input(self.spec[i].u_lower, self.spec[i].u_upper)
 
     def apply(self, i: int, u) -> None:
-        """Agent i's control, held until its next one, clipped to its input box."""
-        self.u[i] = np.clip(np.asarray(u), self.spec[i].u_lower, self.spec[i].u_upper)
+        """Agent i's control, held until its next one, clipped to its input box (np.clip's values, without
+        its dispatch, which cost more than the rest of a control's handling)."""
+        spec = self.spec[i]
+        self.u[i] = np.minimum(np.maximum(np.asarray(u, dtype=float), spec.u_lower), spec.u_upper)
 
     def measure(self, i: int) -> np.ndarray:
         return self.x[i] + self.noise_rng[i].normal(0.0, 1.0, self.x[i].size) * self.spec[i].noise
@@ -82,7 +85,7 @@ class Plants:
 
     def check(self) -> None:
         """True distances against R_min and the constrained states against their boxes."""
-        pos = np.array([self.spec[i].plant.planar(self.x[i]) for i in self.ids])
+        pos = np.array([self.x[i][cols] for i, cols in self._position])
         a, b = self._pairs
         if len(a):
             d = np.sqrt(np.sum((pos[a] - pos[b]) ** 2, axis=1))
