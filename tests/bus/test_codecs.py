@@ -180,12 +180,36 @@ def test_guard_sends_within_xi_n_and_counts_escalations(xi_N):
     assert [c.spec for c in ladder("f16")] == ["f16", "raw32", "raw64"]
 
 
-@pytest.mark.parametrize("segment", [0, 3])  # the first and the last of nnlm's four
-def test_a_non_finite_number_in_any_segment_is_refused(segment):
-    c = codec_from_spec("nnlm:4")
+# nnlm's four segments are one float32 run, read and checked as one; f16's are a float64 and a float16 run
+@pytest.mark.parametrize(("spec", "segment"), [("nnlm:4", 0), ("nnlm:4", 3), ("f16", 0), ("f16", 1)])
+def test_a_non_finite_number_in_any_segment_is_refused(spec, segment):
+    c = codec_from_spec(spec)
     t = np.linspace(0.0, 2.0, 11)
     payload = bytearray(c.encode(t, np.stack([t, t**2], axis=1)))
-    offset = sum(np.dtype(dt).itemsize * count for dt, count in c.layout(11, 2)[:segment])
-    payload[offset:offset + 4] = np.float32(np.inf).tobytes()
+    layout = c.layout(11, 2)
+    offset = sum(np.dtype(dt).itemsize * count for dt, count in layout[:segment])
+    inf = np.array(np.inf, dtype=layout[segment][0]).tobytes()
+    payload[offset:offset + len(inf)] = inf
     with pytest.raises(CodecError, match="non-finite"):
         c.decode(bytes(payload), t, 2)
+
+
+def test_lm_solves_are_numpys_and_a_start_that_is_not_finite_comes_back_unchanged():
+    """nnlm calls np.linalg.solve's gufuncs directly: the same answers, bit for bit. A warm start whose
+    fit is not finite (an overflowed weight) is never stepped from, and nothing raises or warns."""
+    import warnings
+
+    from bus.codecs.nn import _SOLVE, _SOLVE1, initial_hidden, train_hidden_lm
+
+    rng = np.random.default_rng(3)
+    a, b, v = rng.normal(size=(5, 9, 9)), rng.normal(size=(5, 9, 6)), rng.normal(size=9)
+    assert np.array_equal(_SOLVE(a, b, signature="dd->d"), np.linalg.solve(a, b))
+    assert np.array_equal(_SOLVE1(a[0], v, signature="dd->d"), np.linalg.solve(a[0], v))
+    s = np.linspace(-1.0, 1.0, 21)
+    xn = np.stack([s, s**2], axis=1)
+    a0, b0 = initial_hidden(4)
+    a0[1] = np.inf  # inf * s at s = 0: NaN features
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a1, b1 = train_hidden_lm(s, xn, a0, b0, iterations=2)
+    assert np.array_equal(a1, a0) and np.array_equal(b1, b0)
