@@ -88,7 +88,7 @@ class Plants:
         pos = np.array([self.x[i][cols] for i, cols in self._position])
         a, b = self._pairs
         if len(a):
-            d = np.sqrt(np.sum((pos[a] - pos[b]) ** 2, axis=1))
+            d = np.sqrt(((pos[a] - pos[b]) ** 2).sum(axis=1))  # the method: np.sum's dispatch cost as much
             self.min_sep = min(self.min_sep, float(d.min()))
             self.collisions += int(np.count_nonzero(d < self.r_min))
         if self._boxed:
