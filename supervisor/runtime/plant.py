@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from agents.models.base import safe_input
+from agents.models.base import Evaluator, safe_input
 from supervisor.runtime.config import PlantSpec
 
 
@@ -24,19 +24,14 @@ class _Group:
 
     def __init__(self, f, ids: list[int]):
         self.ids, self.n = ids, f.size1_in(0)
-        mapped = f.map(len(ids))
-        self._buf, self._eval = mapped.buffer()  # the buffer must live as long as its trigger
-        self.x, self.u = np.zeros(mapped.nnz_in(0)), np.zeros(mapped.nnz_in(1))
-        self.out = np.zeros(mapped.nnz_out(0))
-        for k, a in enumerate((self.x, self.u)):
-            self._buf.set_arg(k, memoryview(a))
-        self._buf.set_res(0, memoryview(self.out))
+        self._f = Evaluator(f.map(len(ids)))
 
     def step(self, x: dict[int, np.ndarray], u: dict[int, np.ndarray]) -> None:
-        np.concatenate([x[i] for i in self.ids], out=self.x)  # column-major: one column per vehicle
-        np.concatenate([u[i] for i in self.ids], out=self.u)
-        self._eval()
-        for i, row in zip(self.ids, self.out.reshape(len(self.ids), self.n).copy(), strict=True):
+        (xs, us), (out,) = self._f.args, self._f.res
+        np.concatenate([x[i] for i in self.ids], out=xs)  # column-major: one column per vehicle
+        np.concatenate([u[i] for i in self.ids], out=us)
+        self._f.run()
+        for i, row in zip(self.ids, out.reshape(len(self.ids), self.n).copy(), strict=True):
             x[i] = row
 
 
