@@ -45,7 +45,7 @@ def initial_hidden(h: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _features(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.tanh(np.outer(s, a) + b)
+    return np.tanh(s.ravel()[:, None] * a + b)  # np.outer's product without its wrapper (a decode's every evaluation)
 
 
 def output_layer(s, xn, a, b) -> tuple[np.ndarray, np.ndarray]:
