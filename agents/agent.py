@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.controller import Controller, Source
-from agents.models.base import VehicleModel
+from agents.models.base import Evaluator, VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import PathClock, WaypointPath, slot_approach, unwrap_heading
@@ -95,6 +95,7 @@ class Agent:
                         heading_frame=cfg.K is not None,
                         collision=cfg.collision, constrained_states=cfg.constrained_states)
         self.controller = Controller(OcpSolver(pb))
+        self.output = Evaluator(cfg.model.output)  # z = output(x, u) per step, without CasADi's call overhead
         self.codec = CodecGuard(cfg.codec, cfg.xi_N, tuple(cfg.model.position))
         self.plans: dict[int, _Known] = {}
         self.leader_plan: _Known | None = None
@@ -122,19 +123,18 @@ class Agent:
             return
         self.counts["received"] += 1
         known = _Known(_trajectory(pkt.plan, pkt.offset), sent)
-        if pkt.agent_id in self.cfg.neighbours:
-            old = self.plans.get(pkt.agent_id)
-            if old is None or old.stamp < known.stamp:
-                self.plans[pkt.agent_id] = known
-        candidates = []
+        old = self.plans.get(pkt.agent_id)
+        if old is None or old.stamp < known.stamp:
+            self.plans[pkt.agent_id] = known
+        candidates = []  # the leader's plan: its own packet, decoded just above, or a relay, decoded if newer
         if pkt.agent_id == self.cfg.leader:
-            candidates.append((pkt.plan, 1, pkt.offset))
+            candidates.append((pkt.plan, 1, pkt.offset, known))
         if pkt.relay is not None and pkt.relay.origin == self.cfg.leader:
-            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset))
-        for plan, hops, offset in candidates:
+            candidates.append((pkt.relay.plan, pkt.relay.hops + 1, pkt.relay.origin_offset, None))
+        for plan, hops, offset, decoded in candidates:
             stamp = plan.stamp - offset
             if self.leader_plan is None or stamp > self.leader_plan.stamp:
-                self.leader_plan = _Known(_trajectory(plan, offset), stamp)
+                self.leader_plan = decoded or _Known(_trajectory(plan, offset), stamp)
                 self.leader_packet_plan = (plan, hops, offset)
 
     def slots_at(self, t: float) -> dict[int, tuple[float, float]]:
@@ -200,7 +200,7 @@ class Agent:
         """One sampling instant at (estimated) reference time t."""
         cfg = self.cfg
         mdl = cfg.model
-        z0 = np.asarray(mdl.output(x, cfg.u_cruise)).ravel()
+        z0 = self.output(x, cfg.u_cruise)
         times = t + mdl.T * np.arange(cfg.Np + 1)
         neigh = np.zeros((len(cfg.neighbours), cfg.Np + 1, mdl.nz))
         active = np.zeros(len(cfg.neighbours))

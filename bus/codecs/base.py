@@ -65,19 +65,29 @@ class Codec(ABC):
 
     def check_payload(self, payload: bytes, np_: int, n: int) -> list[np.ndarray]:
         """Split ``payload`` into its segments; reject a wrong size or non-finite numbers."""
-        expected = self.payload_size(np_, n)
+        layout = self.layout(np_, n)
+        runs: list[tuple[str, list[int]]] = []  # consecutive segments of one dtype: read and checked as one
+        for dt, count in layout:
+            if runs and runs[-1][0] == dt:
+                runs[-1][1].append(count)
+            else:
+                runs.append((dt, [count]))
+        expected = sum(np.dtype(dt).itemsize * sum(counts) for dt, counts in runs)
         if len(payload) != expected:
             raise CodecError(
                 f"{self.spec}: payload has {len(payload)} bytes, expected {expected} for np={np_}, n={n}"
             )
         parts, offset = [], 0
-        for dt, count in self.layout(np_, n):
-            part = np.frombuffer(payload, dtype=dt, count=count, offset=offset)
-            offset += part.nbytes
-            parts.append(part.astype(np.float64))  # an inf or NaN stays one
-        # One check of every number: per segment it cost about half of a decode (a packet per neighbour).
-        if not np.isfinite(np.concatenate(parts)).all():
-            raise CodecError(f"{self.spec}: payload holds non-finite numbers")
+        for dt, counts in runs:
+            run = np.frombuffer(payload, dtype=dt, count=sum(counts), offset=offset)
+            offset += run.nbytes
+            run = run.astype(np.float64)  # an inf or NaN stays one
+            if not np.isfinite(run).all():
+                raise CodecError(f"{self.spec}: payload holds non-finite numbers")
+            start = 0
+            for count in counts:
+                parts.append(run[start:start + count])
+                start += count
         return parts
 
     def decode(self, payload: bytes, times: np.ndarray, n: int) -> Trajectory:
@@ -86,16 +96,15 @@ class Codec(ABC):
         return self._decode(self.check_payload(payload, len(times), n), times, n)
 
     def pack(self, np_: int, n: int, *arrays: np.ndarray) -> bytes:
-        segs = self.layout(np_, n)
         out = []
-        for (dt, count), a in zip(segs, arrays, strict=True):
-            with np.errstate(over="ignore"):  # an overflow becomes inf, rejected just below
+        with np.errstate(over="ignore"):  # an overflow becomes inf, rejected just below (one context: a tenth of it)
+            for (dt, count), a in zip(self.layout(np_, n), arrays, strict=True):
                 a = np.asarray(a, dtype=dt).ravel()
-            if a.size != count:
-                raise CodecError(f"{self.spec}: segment of {a.size} numbers, expected {count}")
-            if not np.all(np.isfinite(a)):
-                raise CodecError(f"{self.spec}: value out of range of {np.dtype(dt).name}")
-            out.append(a.tobytes())
+                if a.size != count:
+                    raise CodecError(f"{self.spec}: segment of {a.size} numbers, expected {count}")
+                if not np.isfinite(a).all():
+                    raise CodecError(f"{self.spec}: value out of range of {np.dtype(dt).name}")
+                out.append(a.tobytes())
         return b"".join(out)
 
 
@@ -105,9 +114,9 @@ def check_input(times, states) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(states, dtype=float)
     if t.ndim != 1 or x.ndim != 2 or x.shape[0] != t.size or t.size == 0:
         raise CodecError(f"states must be (len(times), n), got times {t.shape}, states {x.shape}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+    if not (np.isfinite(t).all() and np.isfinite(x).all()):
         raise CodecError("times and states must be finite")
-    if t.size > 1 and np.any(np.diff(t) <= 0):
+    if t.size > 1 and (t[1:] <= t[:-1]).any():
         raise CodecError("times must be strictly increasing")
     return t, x
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from agents.models.base import safe_input
+from agents.models.base import Evaluator, safe_input
 from supervisor.runtime.config import PlantSpec
 
 
@@ -24,19 +24,14 @@ class _Group:
 
     def __init__(self, f, ids: list[int]):
         self.ids, self.n = ids, f.size1_in(0)
-        mapped = f.map(len(ids))
-        self._buf, self._eval = mapped.buffer()  # the buffer must live as long as its trigger
-        self.x, self.u = np.zeros(mapped.nnz_in(0)), np.zeros(mapped.nnz_in(1))
-        self.out = np.zeros(mapped.nnz_out(0))
-        for k, a in enumerate((self.x, self.u)):
-            self._buf.set_arg(k, memoryview(a))
-        self._buf.set_res(0, memoryview(self.out))
+        self._f = Evaluator(f.map(len(ids)))
 
     def step(self, x: dict[int, np.ndarray], u: dict[int, np.ndarray]) -> None:
-        np.concatenate([x[i] for i in self.ids], out=self.x)  # column-major: one column per vehicle
-        np.concatenate([u[i] for i in self.ids], out=self.u)
-        self._eval()
-        for i, row in zip(self.ids, self.out.reshape(len(self.ids), self.n).copy(), strict=True):
+        (xs, us), (out,) = self._f.args, self._f.res
+        np.concatenate([x[i] for i in self.ids], out=xs)  # column-major: one column per vehicle
+        np.concatenate([u[i] for i in self.ids], out=us)
+        self._f.run()
+        for i, row in zip(self.ids, out.reshape(len(self.ids), self.n).copy(), strict=True):
             x[i] = row
 
 
@@ -60,6 +55,7 @@ class Plants:
         self.min_sep, self.collisions, self.violations = math.inf, 0, 0
         self._groups = _groups(specs)
         self._pairs = np.triu_indices(len(specs), 1)
+        self._position = [(p.id, list(p.plant.position)) for p in specs]  # the planar position's rows of x
         boxed = [p for p in specs if p.constrained]  # the constrained rows of every state, end to end
         self._boxed = [(p.id, list(p.constrained)) for p in boxed]
         self._lower = np.concatenate([p.x_lower[list(p.constrained)] - 1e-6 for p in boxed] or [[]])
@@ -70,8 +66,10 @@ class Plants:
         return safe_input(self.spec[i].u_lower, self.spec[i].u_upper)
 
     def apply(self, i: int, u) -> None:
-        """Agent i's control, held until its next one, clipped to its input box."""
-        self.u[i] = np.clip(np.asarray(u), self.spec[i].u_lower, self.spec[i].u_upper)
+        """Agent i's control, held until its next one, clipped to its input box (np.clip's values, without
+        its dispatch, which cost more than the rest of a control's handling)."""
+        spec = self.spec[i]
+        self.u[i] = np.minimum(np.maximum(np.asarray(u, dtype=float), spec.u_lower), spec.u_upper)
 
     def measure(self, i: int) -> np.ndarray:
         return self.x[i] + self.noise_rng[i].normal(0.0, 1.0, self.x[i].size) * self.spec[i].noise
@@ -82,10 +80,10 @@ class Plants:
 
     def check(self) -> None:
         """True distances against R_min and the constrained states against their boxes."""
-        pos = np.array([self.spec[i].plant.planar(self.x[i]) for i in self.ids])
+        pos = np.array([self.x[i][cols] for i, cols in self._position])
         a, b = self._pairs
         if len(a):
-            d = np.sqrt(np.sum((pos[a] - pos[b]) ** 2, axis=1))
+            d = np.sqrt(((pos[a] - pos[b]) ** 2).sum(axis=1))  # the method: np.sum's dispatch cost as much
             self.min_sep = min(self.min_sep, float(d.min()))
             self.collisions += int(np.count_nonzero(d < self.r_min))
         if self._boxed:
