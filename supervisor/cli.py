@@ -132,8 +132,7 @@ def up_cmd(
     insecure: bool = RUN_OPTIONS["insecure"],
     view: int = typer.Option(None, "--view", min=1, max=65535, help="Serve the live view on 127.0.0.1:PORT "
                              "(its fault buttons sealed with the run's key)."),
-    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures and index.html at the "
-                                 "end (`dnmpc report RUN_DIR` draws them later)."),
+    figures: bool = RUN_OPTIONS["figures"],
 ) -> None:
     """Launch the supervisor and every agent as separate OS processes; write the run directory."""
 

@@ -120,7 +120,7 @@ def test_summary_contract_and_processes(v5_run):
 def test_killing_an_agent_stops_the_run(tmp_path, triangle):
     """The launcher notices a dead agent, stops every process and exits non-zero."""
     proc = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "up", str(triangle),
-                             "--duration", "120", "--out", str(tmp_path)], stderr=subprocess.PIPE,
+                             "--duration", "120", "--out", str(tmp_path), "--no-figures"], stderr=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + RUN_TIMEOUT_S
     agent_pid = None

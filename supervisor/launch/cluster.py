@@ -38,8 +38,9 @@ def _interrupt(signum, frame) -> None:
 
 
 def cluster_up(scenario_path: str, sc, seed: int, duration: float | None, out: Path, clock: str = "lockstep",
-               rtf: float = 1.0, router: bool = False, insecure: bool = False) -> int:
-    """Run the fleet scenario ``sc`` (loaded from ``scenario_path``) in a cluster; the launcher's exit code."""
+               rtf: float = 1.0, router: bool = False, insecure: bool = False, figures: bool = True) -> int:
+    """Run the fleet scenario ``sc`` (loaded from ``scenario_path``) in a cluster; the launcher's exit code.
+    ``figures``: draw the report at the end (as `dnmpc up`)."""
     if router and shutil.which("openssl") is None:
         raise ExitError("dnmpc cluster up --router: needs the openssl command (the router's mutual TLS certificates)")
     previous = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM stops the run as Ctrl-C does
@@ -60,7 +61,7 @@ def cluster_up(scenario_path: str, sc, seed: int, duration: float | None, out: P
                                   options=("--lease-ms", str(LEASE_MS)), supervisor_options=("--netns-tag", net.tag),
                                   **(_tls(sc, Path(certs), hub.address, endpoint) if router else {}))
             code = up(scenario_path, list(agents), sc.name, seed, duration, out, clock, rtf, sc.supervisor_timeout,
-                      insecure, placement)
+                      insecure, placement, figures=figures)
             caps = {agent_label(i): Cap(kbit=ln.bandwidth_kbit, **net.tbf_counts(agent_label(i)))
                     for i, ln in sc.real_links.items() if ln.bandwidth_kbit is not None}
             _describe(out, net, router, endpoint, caps)

@@ -76,6 +76,8 @@ RUN_OPTIONS = {
     "duration": typer.Option(None, "--duration", min=0.01, callback=finite, help="Simulated seconds."),
     "out": typer.Option("", "--out", help="Run directory (default runs/<scenario>-<seed>)."),
     "insecure": typer.Option(False, "--insecure", help=INSECURE_HELP + " (Default: a fresh key per run.)"),
+    "figures": typer.Option(True, "--figures/--no-figures", help="Draw the figures and index.html at the end "
+                            "(`dnmpc report RUN_DIR` draws them later)."),
 }
 
 
@@ -111,6 +113,7 @@ def cluster_up_cmd(
     duration: float = RUN_OPTIONS["duration"],
     out: str = RUN_OPTIONS["out"],
     insecure: bool = RUN_OPTIONS["insecure"],
+    figures: bool = RUN_OPTIONS["figures"],
 ) -> None:
     """`dnmpc up` over real networking: supervisor, agents (and router) in network namespaces on a bridge;
     the scenario's real links ([[network.links]] agent = I: cut, bandwidth_kbit) are cut and capped."""
@@ -119,7 +122,7 @@ def cluster_up_cmd(
 
     require_root("dnmpc cluster up")
     launch_fleet(scenario, seed, out, lambda sc, seed, folder: cluster_up(scenario, sc, seed, duration, folder,
-                                                                          str(clock), rtf, router, insecure))
+                                                                          str(clock), rtf, router, insecure, figures))
 
 
 @cluster_app.command("router")

@@ -54,7 +54,7 @@ def _alive(pid: int) -> bool:
 def test_a_cut_link_takes_agent_3_down_and_it_rejoins(tmp_path):
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "cluster", "up", str(_scenario(tmp_path, FAST, CUT)),
-                          "--duration", "4", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                          "--duration", "4", "--out", str(out), "--no-figures"], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     _, err = p.communicate(timeout=RUN_TIMEOUT_S)
     assert p.returncode == 0, err[-3000:]
@@ -91,8 +91,8 @@ def test_through_the_router_over_mutual_tls_and_its_access_control(tmp_path):
     """The router listens on TLS alone, with the deploy's ACL: plans, controls and measurements pass."""
     out = tmp_path / "run"
     p = subprocess.run([sys.executable, "-m", "supervisor.cli", "cluster", "up", str(_scenario(tmp_path, FAST)),
-                        "--router", "--duration", "0.5", "--out", str(out)], cwd=ROOT, capture_output=True,
-                       text=True, timeout=RUN_TIMEOUT_S)
+                        "--router", "--duration", "0.5", "--out", str(out), "--no-figures"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     assert p.returncode == 0, p.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     router = s["cluster"]["members"]["router"]["address"]
@@ -101,6 +101,7 @@ def test_through_the_router_over_mutual_tls_and_its_access_control(tmp_path):
         ("agent", 1, 0), ("agent", 2, 0), ("agent", 3, 0), ("router", 0, 0), ("supervisor", 0, 0)]
     controls = {e["id"] for e in read_events(out / "events.jsonl") if e["ev"] == "control"}
     assert controls == {1, 2, 3} and s["packets"]["delivered"] > 0 and s["packets"]["rejected"] == 0
+    assert not (out / "index.html").exists() and (out / "events.parquet").exists()  # --no-figures, as `dnmpc up`
 
 
 def _until_running(p: subprocess.Popen) -> None:
@@ -116,8 +117,8 @@ def test_nothing_is_left_after_an_interrupted_run(tmp_path, how):
     """Ctrl-C runs with the router: everyone connects through it, and it goes with the rest."""
     out, router = tmp_path / "run", how == "ctrl-c"
     p = subprocess.Popen([sys.executable, "-m", "supervisor.cli", "cluster", "up", str(_scenario(tmp_path, FAST)),
-                          "--duration", "30", "--out", str(out), *(["--router"] if router else [])], cwd=ROOT,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                          "--duration", "30", "--out", str(out), "--no-figures", *(["--router"] if router else [])],
+                         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         _until_running(p)
         assert len(_left(p.pid)) == 5 + router  # hub, supervisor, three agents (and the router)
