@@ -11,9 +11,7 @@ import pytest
 
 from agents.design.admissible_set import Polytope, vertex_systems
 from agents.design.controllable_set import feasibility_lhs
-from agents.design.pipeline import design
 from agents.design.small_gain import GainConstants, gain, has_spanning_tree, margins, strongly_connected
-from agents.design.terminal_lmi import LMI_TOL, accepted, terminal_lmi
 from agents.design.tightening import NeighbourBound, rho_multi, rho_single, tighten_box
 from supervisor import cli
 from supervisor.scenario.files import load_any, load_scenario
@@ -22,6 +20,8 @@ from supervisor.scenario.schema import ScenarioError
 from tests.helpers import scenario_variant
 
 OSCILLATOR = pytest.mark.xdist_group("oscillator")  # one worker computes oscillator_design once
+# The tests that solve LMIs import agents.design.pipeline and terminal_lmi themselves: cvxpy costs
+# 1.3 s of CPU, paid at every collection (three in `make test`) if imported here.
 
 SCENARIO = "scenarios/oscillator.toml"
 # IPOPT (Algorithm 5's inner solver) relaxes every bound by bound_relax_factor = 1e-8, relative.
@@ -80,12 +80,16 @@ def test_tightened_sets_shrink_monotonically():
 
 @pytest.fixture(scope="module")
 def oscillator_design():
+    from agents.design.pipeline import design
+
     inp = design_inputs(load_scenario(SCENARIO))
     return inp, design(inp)
 
 
 @OSCILLATOR
 def test_terminal_lmis_rechecked_and_k_stabilises_every_vertex(oscillator_design):
+    from agents.design.terminal_lmi import LMI_TOL, accepted, terminal_lmi
+
     inp, d = oscillator_design
     t = d.terminal
     assert accepted(t.optimised) and t.optimised.min_lmi_eigenvalue >= -LMI_TOL

@@ -13,7 +13,6 @@ import pyarrow.parquet as pq
 import pytest
 
 from supervisor.experiments.sweep import Param, SweepError, cells, parse_param, set_field, sweep
-from supervisor.experiments.sweep_figures import wilson
 from tests.helpers import SWEEP
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,6 +50,8 @@ def test_set_field_walks_tables_and_lists_and_copies():
 
 
 def test_wilson_interval_closed_form():
+    from supervisor.experiments.sweep_figures import wilson  # matplotlib and scipy.stats: not at collection
+
     lo, hi = wilson(0, 3)
     assert lo == 0.0 and hi == pytest.approx(3.8415 / (3 + 3.8415), abs=1e-4)  # z^2 / (n + z^2) at k = 0
     lo, hi = wilson(5, 10)
