@@ -6,9 +6,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
+
 # The session's sweep (tests/conftest.py triangle_sweep): the triangle's first 3 s, seed 1, under its own
 # delays U(0.1, 0.6) (cell 0: the shipped scenario as it is) and under U(0.1, 4.0), where most packets
 # outlast Delta_bar = 1.67 s. The sweep tests, the API's and the page's share its two runs.
+# Tests that train nn:8 (torch: about 2.3 s of CPU to import, then its first L-BFGS fit) share one xdist
+# worker, so one process imports it; nnlm:8 has the same network without torch, wherever nn is not under test.
+TORCH = pytest.mark.xdist_group("torch")
 SWEEP = ("scenarios/triangle.toml", "network.delay.high=0.6,4.0", [1], 3.0)  # scenario, --param, seeds, duration
 
 

@@ -18,7 +18,8 @@ def circle(t):
                             -2 * np.sin(w * t), 2 * np.cos(w * t), np.full_like(t, w)])
 
 
-@pytest.mark.parametrize("spec", ["raw64", "cheb:7", "nn:8"])
+# nnlm:8, not nn:8: the method's network without torch (resampling is under test here, not the training)
+@pytest.mark.parametrize("spec", ["raw64", "cheb:7", "nnlm:8"])
 def test_resample_other_grid_with_tail(spec):
     # Sender: T = 0.15, Np = 15 (16 samples from t = 10). Receiver: T = 0.1, Np = 30 from t = 10.2.
     sender = 10.0 + 0.15 * np.arange(16)
@@ -28,7 +29,7 @@ def test_resample_other_grid_with_tail(spec):
     got, n_tail = resample(traj, mine)
     inside = mine <= sender[-1] + 1e-9
     assert n_tail == int((~inside).sum()) == 10  # 12.3 .. 13.2 lie past the sender's 12.25
-    tol = {"raw64": 0.01, "cheb:7": 1e-3, "nn:8": 0.05}[spec]  # linear interpolation of a curve: (h^2/8)|x''|
+    tol = {"raw64": 0.01, "cheb:7": 1e-3, "nnlm:8": 0.05}[spec]  # linear interpolation of a curve: (h^2/8)|x''|
     assert np.max(np.abs(got[inside, :2] - circle(mine[inside])[:, :2])) < tol
     # The tail continues the last recovered sample with its own velocity and turn rate.
     last = traj(np.array([sender[-1]]))[0]

@@ -8,6 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bus.codecs import CodecError, codec_by_id, codec_from_spec, codec_names
+from tests.helpers import TORCH
+
+pytestmark = TORCH  # nn:8 throughout
 
 # Error bounds, relative to each state's range over the horizon (ptp) or, for
 # formats whose rounding scales with magnitude, to its largest |value|:

@@ -26,7 +26,7 @@ from bus.packet import (
     decode_packet,
     encode_packet,
 )
-from tests.helpers import corrupt
+from tests.helpers import TORCH, corrupt
 
 VECTORS = Path(__file__).parent.parent / "vectors" / "packets"
 KEY, KEY_EXPR = bytes(range(32)), "dnmpc/run/plan/2"
@@ -48,7 +48,7 @@ def make_packet(spec="nnlm:8", np_=40, n=6, relay=True, goals=True) -> Packet:
     )
 
 
-@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", "nn:8", "nnlm:8"])
+@pytest.mark.parametrize("spec", ["raw64", "raw32", "f16", "cheb:7", pytest.param("nn:8", marks=TORCH), "nnlm:8"])
 def test_round_trip(spec):
     pkt = make_packet(spec)
     assert decode_packet(encode_packet(pkt)) == pkt
