@@ -10,9 +10,9 @@ import pytest
 from bus.session import free_endpoint
 
 CHROMIUM = "/usr/bin/chromium"
-# Tests of the session's triangle run and sweep (below): under `--dist loadgroup` one worker runs them
-# all, so each fleet runs once, not once per worker.
-TRIANGLE_RUNS = pytest.mark.xdist_group("triangle")
+# Tests of the session's fleets (below) by fixture, and the xdist group each joins: under `--dist
+# loadgroup` one worker runs a group, so each fleet runs once, not once per worker.
+FLEETS = {"triangle_run": "triangle", "triangle_sweep": "triangle", "crossing": "crossing"}
 
 # The suite's solvers run in the CasADi VM (tests/agents/test_codegen.py sets its own mode): a
 # background compile per new problem shape would leave detached gcc processes, up to minutes of CPU
@@ -22,12 +22,12 @@ os.environ.setdefault("DNMPC_CODEGEN", "off")
 
 @pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks added here
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """A test of the session's triangle fleets joins their xdist group (each fleet runs once, on one
-    worker) and is an integration test. Integration tests go first: the long runs start early and
-    the short tests fill in behind them, rather than one long run ending the lane alone."""
+    """A test of the session's fleets joins their xdist group (each fleet runs once, on one worker)
+    and is an integration test. Integration tests go first: the long runs start early and the short
+    tests fill in behind them, rather than one long run ending the lane alone."""
     for item in items:
-        if {"triangle_run", "triangle_sweep"} & set(getattr(item, "fixturenames", ())):
-            item.add_marker(TRIANGLE_RUNS)
+        for group in {FLEETS[f] for f in getattr(item, "fixturenames", ()) if f in FLEETS}:
+            item.add_marker(pytest.mark.xdist_group(group))
             item.add_marker(pytest.mark.integration)
     items.sort(key=lambda item: item.get_closest_marker("integration") is None)
 
@@ -74,3 +74,11 @@ def triangle_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("api") / "triangle"
     return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
                      progress=False)
+
+
+@pytest.fixture(scope="session")
+def crossing(tmp_path_factory):
+    """The antipodal crossing, clean in process and attacked as `dnmpc up` (tests/crossing.py)."""
+    from tests.crossing import run_crossing
+
+    return run_crossing(tmp_path_factory.mktemp("crossing"))

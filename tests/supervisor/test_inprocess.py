@@ -1,33 +1,20 @@
 """The in-process lockstep run against `dnmpc up --clock lockstep`: same scenario and seed, same plant
-trajectories. This is what lets `dnmpc bench transitions` run its Monte Carlo in process."""
+trajectories. This is what lets `dnmpc bench transitions` run its Monte Carlo in process. The real run
+is the one tests/attacker.py attacks (tests/crossing.py): nothing it sends is applied."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
-import pytest
 
-from benchmarks.transitions import run_trial, scenario
 from supervisor.runtime.recorder import read_events
+from tests.crossing import DURATION_S
 
-DURATION_S = 8.0  # into the crossing: the agents' conflict (keep right) begins at about 6.5 s
 
-
-@pytest.mark.integration  # its reference is a real `dnmpc up`
-def test_in_process_run_reproduces_dnmpc_up_lockstep(tmp_path):
-    doc = {**scenario("antipodal", 4, seed=3), "duration": DURATION_S}
-    path = tmp_path / "antipodal4.json"
-    path.write_text(json.dumps(doc))
-    real = tmp_path / "up"
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(path), "--out", str(real), "--no-figures"],
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    here = tmp_path / "inprocess"
-    here.mkdir()
-    run_trial(doc, here)
+def test_in_process_run_reproduces_dnmpc_up_lockstep(crossing):
+    assert crossing.exit_code == 0, crossing.output[-3000:]
+    real, here = crossing.attacked, crossing.clean
 
     def states(folder):
         return [(e["t"], e["x"]) for e in read_events(folder / "events.jsonl") if e["ev"] == "state"]
