@@ -33,6 +33,20 @@ def auv_rhs(m: float, inertia: float, mu1: float, mu2: float, r: float) -> ca.Fu
     return ca.Function("auv_rhs", [x, u], [rhs])
 
 
+def turn_rate_limit(T: float, inertia: float, mu2: float, r: float, wmax: float) -> ca.Function:
+    """(z, u) -> u with the thrust difference clamped so the turn rate after one step T stays within
+    wmax: the yaw equation is linear, thetadot+ = a thetadot + b (uR - uL) with a = exp(-mu2 T / I),
+    b = r (1 - a) / mu2 for an input held over the step. The terminal law's tail uses it (decisions
+    D-M2): unclamped, a tail after a swerve spun the AUV at up to 16 rad/s against a bound of 1."""
+    z, u = ca.SX.sym("z", 6), ca.SX.sym("u", 2)
+    a = float(np.exp(-mu2 * T / inertia))
+    b = r * (1 - a) / mu2
+    bound = (1 - 1e-3) * wmax  # inside the box the OCP tightens by its margin
+    diff = ca.fmin(ca.fmax(u[0] - u[1], (-bound - a * z[5]) / b), (bound - a * z[5]) / b)
+    total = u[0] + u[1]
+    return ca.Function("turn_rate_limit", [z, u], [ca.vertcat(total + diff, total - diff) / 2])
+
+
 def auv(T: float = 0.1, **params) -> VehicleModel:
     p = {**DEFAULTS, **params}
     unknown = set(p) - set(DEFAULTS)
@@ -61,4 +75,6 @@ def auv(T: float = 0.1, **params) -> VehicleModel:
         trim=lambda v: np.full(2, p["mu1"] * v / 2),  # drag mu1 v balanced by the two thrusters
         state_is_output=True,
         coast_rate=p["mu1"] / p["m"],  # xdot' = -mu1/m xdot without thrust [5.94]
+        turn_rate_max=float(wmax),
+        tail_limit=turn_rate_limit(T, p["I"], p["mu2"], p["r"], float(wmax)),
     )

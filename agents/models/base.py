@@ -24,7 +24,10 @@ class VehicleModel:
     active in a fleet OCP), ``trim`` (speed -> the input that holds it
     straight ahead, the terminal law's u_ref, D11) and ``state_is_output``
     (x is z itself: the heading-frame terminal gain applies, D17), ``coast_rate``
-    (an own goal's path slows down as the vehicle coasts to rest, D31).
+    (an own goal's path slows down as the vehicle coasts to rest, D31), ``turn_rate_max``
+    (a speed bound in collision avoidance: the speed whose turn at this rate fits in R_min, D-M1),
+    ``tail_limit`` ((z, u) -> the input nearest u that keeps the constrained rows in their boxes one
+    step on, applied by the terminal law before the input box, D-M2).
     """
 
     name: str
@@ -44,6 +47,8 @@ class VehicleModel:
     trim: Callable[[float], np.ndarray] | None = None
     state_is_output: bool = False
     coast_rate: float | None = None  # 1/s: how fast the speed decays without thrust (linear drag); None: unknown
+    turn_rate_max: float | None = None  # rad/s, where speed is a state the inputs do not bound; None: no bound
+    tail_limit: ca.Function | None = None  # (z, u) -> u for the terminal law; None: the input box only
 
     @property
     def nz(self) -> int:

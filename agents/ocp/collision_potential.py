@@ -73,6 +73,19 @@ def separation_penalty(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) 
     return ca.sum1(inside[1:, :])
 
 
+def speed_excess(velocity: ca.SX, limit: float) -> ca.SX:
+    """Sum over steps 1..K-1 of the squared speed above ``limit`` for planar velocities of shape (K, 2):
+    zero below the bound, so it leaves every plan within it alone.
+
+    The AUV's speed is bounded only nominally (80 m/s) and it accelerates at up to 16 m/s^2: under
+    the separation penalty of several neighbours at once a plan dashed and looped at 16 m/s, where a
+    turn at the rate bound takes a circle of 16 m. ``limit`` is the speed whose turn at the rate
+    bound fits in R_min (decisions D-M1). Step 0 is the measured state, which no decision moves.
+    """
+    speed = ca.sqrt(ca.sum2(velocity**2) + NORM_EPS**2)
+    return ca.sumsqr(ca.fmax(speed[1:, :] - limit, 0))
+
+
 def exact_distances(p_i: np.ndarray, p_j: np.ndarray, rho: np.ndarray) -> np.ndarray:
     """d_k of [5.24] with max(0, .)."""
     return np.maximum(0.0, np.linalg.norm(np.asarray(p_i) - np.asarray(p_j), axis=1) - np.asarray(rho))

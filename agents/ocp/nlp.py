@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from agents.ocp.collision_potential import separation_penalty, smooth_potential
-from agents.ocp.problem import OcpProblem, PotentialMode
+from agents.ocp.collision_potential import separation_penalty, smooth_potential, speed_excess
+from agents.ocp.problem import SPEED_WEIGHT, OcpProblem, PotentialMode
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,8 @@ def transcribe(pb: OcpProblem) -> Nlp:
         cost = J + pb.potential_scale * phi  # [5.95]
     if pb.collision is not None:  # the pairwise separation beside the potential (decisions D49)
         cost = cost + pb.collision.separation_weight * separation
+    if pb.collision is not None and pb.collision.speed_limit is not None:  # (decisions D-M1)
+        cost = cost + SPEED_WEIGHT * speed_excess(ca.horzcat(*zs).T[:, [3, 4]], pb.collision.speed_limit)
     cost = cost + pb.slack_penalty * ca.sum1(sym.slack)  # exact L1 penalty of the soft constraints
     h = _hard_rows(pb, xs, zs, sym.goal)
     # Each hard row softened by its slack: x - s <= hi and x + s >= lo for the boxes, e' Qf e - s <= a.
@@ -97,7 +99,8 @@ def transcribe(pb: OcpProblem) -> Nlp:
 
 
 def terminal_law(pb: OcpProblem) -> ca.Function:
-    """u = sat(u_ref + K (z - g)) [3.14]; the controller's terminal-law fallback uses it too."""
+    """u = sat(u_ref + K (z - g)) [3.14], the thrust difference first limited to what keeps the turn
+    rate in its box (the model's tail_limit, decisions D-M2); the controller's fallback uses it too."""
     mdl = pb.model
     z, g, u_ref = ca.SX.sym("z", mdl.nz), ca.SX.sym("g", mdl.nz), ca.SX.sym("u_ref", mdl.m)
     e = z - g
@@ -105,7 +108,10 @@ def terminal_law(pb: OcpProblem) -> ca.Function:
         c, s = ca.cos(g[2]), ca.sin(g[2])
         e = ca.vertcat(c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2],
                        c * e[3] + s * e[4], -s * e[3] + c * e[4], e[5:])
-    u = ca.fmin(ca.fmax(u_ref + ca.DM(pb.K) @ e, ca.DM(mdl.u_lower)), ca.DM(mdl.u_upper))
+    u = u_ref + ca.DM(pb.K) @ e
+    if mdl.tail_limit is not None:  # the constrained rows kept in their boxes by the tail (decisions D-M2)
+        u = mdl.tail_limit(z, u)
+    u = ca.fmin(ca.fmax(u, ca.DM(mdl.u_lower)), ca.DM(mdl.u_upper))
     return ca.Function("terminal_law", [z, g, u_ref], [u])
 
 
@@ -143,10 +149,20 @@ def _potential(pb: OcpProblem, sym: _Symbols, zs: list) -> tuple[ca.SX, ca.SX]:
         pos = list(pb.model.position)
         Z = ca.horzcat(*zs).T
         for j in range(pb.n_neighbours):
-            mine, theirs = Z[:, pos], sym.plans[j].T[:, pos]
-            phi += sym.active[j] * smooth_potential(mine, theirs, sym.rho, pb.collision)
-            separation += sym.active[j] * separation_penalty(mine, theirs, sym.rho, pb.collision)
+            mine, theirs, rho = Z[:, pos], sym.plans[j].T[:, pos], sym.rho
+            phi += sym.active[j] * smooth_potential(mine, theirs, rho, pb.collision)
+            if pb.model.coast_rate is not None:  # and where both plans coast to rest (decisions D-M3)
+                mine, theirs = ca.vertcat(mine, _rest_point(Z, pb)), ca.vertcat(theirs, _rest_point(sym.plans[j].T, pb))
+                rho = ca.vertcat(rho, rho[-1])
+            separation += sym.active[j] * separation_penalty(mine, theirs, rho, pb.collision)
     return phi, separation
+
+
+def _rest_point(Z: ca.SX, pb: OcpProblem) -> ca.SX:
+    """Where a plan's vehicle comes to rest coasting from its last step: a vehicle without brakes
+    travels its speed over the coast rate further (linear drag). Two vehicles that cut thrust while
+    drifting towards each other met 5-10 s later, beyond every 2 s horizon."""
+    return Z[-1, list(pb.model.position)] + Z[-1, [3, 4]] / pb.model.coast_rate
 
 
 def _hard_rows(pb: OcpProblem, xs: list, zs: list, goal: ca.SX) -> ca.SX:

@@ -28,6 +28,9 @@ SLACK_PENALTY = 1e4
 # margin beyond R_min (m) for the neighbours' replanning between their plans (decisions D49).
 SEPARATION_WEIGHT = 1e3
 SEPARATION_MARGIN = 1.0
+# The speed bound's price, per (m/s)^2 above it and step: a metre per second over it for the horizon
+# outweighs the separation penalty of several neighbours at once (1e4-5e4, decisions D-M1).
+SPEED_WEIGHT = 1e4
 
 
 def _matrix(name: str, value, shape: tuple[int, int]) -> np.ndarray:
@@ -72,6 +75,9 @@ class CollisionSpec:
     # D49): price per metre and step inside r_min + separation_margin of a neighbour's plan; 0: off.
     separation_weight: float = SEPARATION_WEIGHT
     separation_margin: float = SEPARATION_MARGIN
+    # The speed at which a vehicle can still turn away from a neighbour (collision_potential.speed_excess,
+    # decisions D-M1); the fleet coordinates' velocity rows (3, 4) above it cost SPEED_WEIGHT. None: off.
+    speed_limit: float | None = None
 
     def __post_init__(self):
         if not self.r_min > 0:
@@ -86,6 +92,8 @@ class CollisionSpec:
             raise ValueError(f"collision.separation_weight: must be non-negative, got {self.separation_weight}")
         if not self.separation_margin >= 0:
             raise ValueError(f"collision.separation_margin: must be non-negative, got {self.separation_margin}")
+        if self.speed_limit is not None and not self.speed_limit > 0:
+            raise ValueError(f"collision.speed_limit: must be positive, got {self.speed_limit}")
         if self.scale is not None and not self.scale >= 0:
             raise ValueError(f"collision.scale: must be non-negative, got {self.scale}")
         object.__setattr__(self, "mode", PotentialMode(self.mode))
@@ -138,6 +146,9 @@ class OcpProblem:
         set_(self, "K", _matrix("K", np.zeros((m.m, nz)) if self.K is None else self.K, (m.m, nz)))
         if self.heading_frame and nz != 6:
             raise ValueError(f"heading_frame: needs the six fleet coordinates (x, y, theta, xdot, ydot, thetadot), "
+                             f"the model has nz = {nz}")
+        if self.collision is not None and self.collision.speed_limit is not None and nz != 6:
+            raise ValueError(f"collision.speed_limit: needs the six fleet coordinates (velocity rows 3, 4), "
                              f"the model has nz = {nz}")
         if self.terminal_level is not None and not self.terminal_level > 0:
             raise ValueError(f"terminal_level: must be positive, got {self.terminal_level}")

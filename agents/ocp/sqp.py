@@ -149,13 +149,31 @@ class DenseSqp:
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (_Compiled(fn) for fn in functions)
         self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
-        with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
-        qp = ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
-                      {"printLevel": "none", "error_on_fail": False})
         # The QP through the buffer API as well: its dict call converted seven arrays to DM and
         # back, 0.46 ms of CPU per QP against 0.15 (decisions D53). Its inputs x0, lam_x0, lam_a0, q
         # and p stay zero: never passed.
-        self._qp_call = _Compiled(qp)
+        self._qp_call = self._new_qp()
+
+    def _new_qp(self) -> _Compiled:
+        """A qpOASES QP of the problem's dense shapes, with memory of its own."""
+        with_a = {"a": ca.Sparsity.dense(self.ng, self.nw)} if self.ng else {}
+        return _Compiled(ca.conic("sqp_qp", "qpoases", {"h": ca.Sparsity.dense(self.nw, self.nw), **with_a},
+                                  {"printLevel": "none", "error_on_fail": False}))
+
+    def _step(self, hc, gf, a_args, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+        """The QP's step and multipliers, and its status if it failed ("" if not)."""
+        d, _, lam_g, lam_x = self._qp_call(hc, gf, *a_args, lo, hi)
+        if self._qp_call.failed():
+            # qpOASES hot-starts from its last QP and, once one has failed, refuses every later one
+            # ("previous QP is not solved"): an agent fell back for 77 s on end. Fresh memory, and
+            # this QP once more from a cold start (decisions D-M4).
+            self._qp_call = self._new_qp()
+            d, _, lam_g, lam_x = self._qp_call(hc, gf, *a_args, lo, hi)
+        if self._qp_call.failed():
+            status = self._qp_call.stats()["return_status"]
+            self._qp_call = self._new_qp()
+            return d, lam_g, lam_x, status
+        return d, lam_g, lam_x, ""
 
     def _convexified(self, h: np.ndarray) -> np.ndarray | None:
         """The Hessian with its eigenvalues replaced by their absolute values, floored; the linear
@@ -210,9 +228,9 @@ class DenseSqp:
                 a_args = (jg.T, lbg - g, ubg - g)  # A column-major, as CasADi stores it
             else:
                 a_args = ((), (), ())
-            d, _, new_lam_g, new_lam_x = self._qp_call(hc, gf, *a_args, lbx - w, ubx - w)
-            if self._qp_call.failed():
-                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {self._qp_call.stats()['return_status']}", it)
+            d, new_lam_g, new_lam_x, failure = self._step(hc, gf, a_args, lbx - w, ubx - w)
+            if failure:
+                return SqpResult(w, lam_g, lam_x, False, f"QP failed: {failure}", it)
             d, new_lam_x = d.ravel(), new_lam_x.ravel()
             new_lam_g = new_lam_g.ravel() if self.ng else lam_g
             if abs(d).max() <= 1e-12 * (1.0 + abs(w).max()):

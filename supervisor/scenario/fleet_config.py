@@ -45,6 +45,12 @@ def own_path(sc: FleetScenario, a) -> WaypointPath | None:
         raise ScenarioError(f"{sc.name}: agents[{a.id}]: {exc}") from None
 
 
+def speed_limit(sc: FleetScenario, model) -> float | None:
+    """The speed at which a turn at the model's turn-rate bound fits in R_min (decisions D-M1); None
+    for a model without one (the unicycle's speed is an input, bounded)."""
+    return None if model.turn_rate_max is None else sc.r_min * model.turn_rate_max
+
+
 def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, lease_ms: int | None = None) -> AgentConfig:
     own = settings(sc, agent_id)
     a, d = own.spec, sc.defaults
@@ -65,7 +71,8 @@ def agent_config(sc: FleetScenario, agent_id: int, endpoint: str, run: str, leas
         R=R, S=tuple(S), K=K, neighbours=neighbours, leader=sc.leader,
         slots=tuple((t, {i: tuple(v) for i, v in slots.items()}) for t, slots in sc.slot_schedule()),
         reference=own_path(sc, a), u_cruise=u_cruise,
-        collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant), codec=sc.codec,
+        collision=CollisionSpec(r_min=sc.r_min, filter_constant=d.filter_constant,
+                                speed_limit=speed_limit(sc, model)), codec=sc.codec,
         xi_N=sc.uncertainty.xi_N,
         delta_bar=sc.delta_bar, constraint_margin=sc.uncertainty.constraint_margin,
         constrained_states=model.constrained, silence_s=sc.supervisor_timeout,

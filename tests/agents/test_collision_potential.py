@@ -15,6 +15,7 @@ from agents.ocp.collision_potential import (
     filter_weight,
     separation_penalty,
     smooth_potential,
+    speed_excess,
     weighted_mean_distance,
 )
 from agents.ocp.problem import CollisionSpec
@@ -108,3 +109,11 @@ def test_smooth_potential_converges_to_exact():
 def test_spec_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         CollisionSpec(**{"r_min": 5.0, **kwargs})
+
+
+def test_speed_excess_closed_form():
+    """Speeds (9, 3, 6.5) against a bound of 5: the squared excess after the measured step, 1.5^2;
+    the step-0 speed of 9 is the measured state's, and 3 is within the bound (decisions D-M1)."""
+    v = np.array([[9.0, 0.0], [0.0, 3.0], [3.9, 5.2]])
+    value = float(ca.Function("speed", [], [speed_excess(ca.DM(v), 5.0)])()["o0"])
+    assert value == pytest.approx(1.5**2, rel=1e-6)

@@ -235,6 +235,10 @@ def test_an_infeasible_qp_fails_the_solve_with_its_status():
     res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -0.1), np.full(2, 0.1), np.ones(1), np.ones(1))
     assert not res.success and res.iterations == 0
     assert res.status.startswith("QP failed: ") and "infeasib" in res.status
+    # the next problem is solved: a failed QP leaves no hot start behind that refuses it (D-M4)
+    res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -1.0), np.full(2, 1.0), np.ones(1), np.ones(1))
+    assert res.success, res.status
+    np.testing.assert_allclose(res.w, [0.5, 0.5], atol=1e-8)
 
 
 @pytest.mark.parametrize("f,status", [(lambda w: ca.log(w[0]) + ca.sumsqr(w), "non-finite function values"),
@@ -261,3 +265,31 @@ def test_the_hessian_is_decomposed_over_the_curved_variables_only():
     floor = 1e-8 * np.abs(vals).max()
     np.testing.assert_allclose(hc[2:, 2:], floor * np.eye(2), rtol=1e-12)
     assert not hc[:2, 2:].any() and not hc[2:, :2].any()
+
+
+@pytest.mark.parametrize("limited", [True, False])
+def test_the_terminal_law_keeps_the_auv_turn_rate_in_its_box(limited):
+    """A goal at rest 10 m behind and to the side of an AUV cruising at 2 m/s, one free decision:
+    the terminal law's tail turns it round. With the model's tail limit the turn rate stays within
+    its bound at every step of the plan and no slack is paid; without it (the plain saturation of
+    [3.14]) the tail spins the vehicle beyond the bound (decisions D-M2)."""
+    from dataclasses import replace
+
+    from agents.design.cruise_law import cruise_gain
+
+    mdl = build_model("auv", 0.1)
+    if not limited:
+        mdl = replace(mdl, tail_limit=None)
+    K = cruise_gain(mdl, 2.0, AUV_Q, 300 * AUV_R)[0]
+    pb = OcpProblem(model=mdl, Np=20, Nc=1, Q=AUV_Q, R=AUV_R, K=K, heading_frame=True, constrained_states=(5,))
+    goal = np.tile([-10.0, 5.0, np.pi, 0.0, 0.0, 0.0], (21, 1))
+    sol = OcpSolver(pb).solve(StepParams(x0=np.array([0.0, 0.0, 0.0, 2.0, 0.0, 0.0]), goal=goal,
+                                         u_ref=np.zeros(2)))
+    assert sol.success
+    worst = float(np.max(np.abs(sol.outputs[:, 5])))
+    if limited:
+        assert worst <= mdl.turn_rate_max + 1e-9
+        assert sol.slack == 0.0
+    else:
+        assert worst > 1.5 * mdl.turn_rate_max
+        assert sol.slack > 0.1
