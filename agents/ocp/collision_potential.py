@@ -60,16 +60,23 @@ def smooth_potential(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) ->
     return course * spec.r_min / (mean + MEAN_FLOOR * spec.r_min)  # [5.26]
 
 
+def _hinge(x, width: float):
+    # max(x, 0) with its corner rounded over [0, width] (a quadratic piece): C1, exactly 0 for x <= 0
+    return ca.if_else(x <= 0, 0, ca.if_else(x < width, x**2 / (2 * width), x - width / 2))
+
+
 def separation_penalty(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) -> ca.SX:
     """Sum over steps 1..K-1 of how far the balls [5.24] come inside r_min + separation_margin: a
-    smooth hinge (softplus of sharpness beta), the exact penalty of the separation constraint.
+    smooth hinge (its corner rounded over 1 / beta), the exact penalty of the separation constraint.
 
     The potential [5.26] is R_min over a weighted mean of the horizon's distances, so a plan that
     meets a neighbour at one step and stays far at the others costs little (Phi ~ 1 at a touch):
-    it repels, it does not forbid. Step 0 is the measured state, which no decision moves.
+    it repels, it does not forbid. Step 0 is the measured state, which no decision moves. The
+    hinge is exactly 0 outside the margin: a softplus's tail, from seven neighbours 11.5 m off,
+    outweighed a parked vehicle's pull to a goal 1.4 m away (decisions D-M5).
     """
     dist = ca.sqrt(ca.sum2((p_i - p_j) ** 2) + NORM_EPS**2) - rho
-    inside = _softplus(spec.r_min + spec.separation_margin - dist, spec.sharpness)
+    inside = _hinge(spec.r_min + spec.separation_margin - dist, 1.0 / spec.sharpness)
     return ca.sum1(inside[1:, :])
 
 

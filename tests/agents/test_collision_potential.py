@@ -55,26 +55,23 @@ def test_exact_potential_closed_form():
     assert exact_potential(p_i, 10 * p_j + 5, np.zeros(2), spec) == 0.0
 
 
-def test_separation_penalty_closed_form():
-    """Distances (1, 4, 20) from a neighbour, radii 0.5, R_min 5, margin 1, beta 2: the softplus of
-    r_min + margin - (d - rho) summed over the steps after the measured one (step 0 excluded)."""
+@pytest.mark.parametrize("d,inside", [(4.0, 2.5 - 0.25), (6.25, 0.25**2 / (2 * 0.5)), (7.0, 0.0), (20.0, 0.0)])
+def test_separation_penalty_closed_form(d, inside):
+    """A neighbour d away at step 1 (and 1 m at the measured step 0, which no decision moves),
+    radii 0.5, R_min 5, margin 1, beta 2: the hinge of r_min + margin - (d - rho), its corner
+    rounded over 1 / beta = 0.5 m (x^2 / 1 below it, x - 0.25 above), exactly 0 outside."""
     spec = CollisionSpec(r_min=5.0, sharpness=2.0, separation_margin=1.0)
-    p_i = np.zeros((3, 2))
-    p_j = np.array([[1.0, 0.0], [0.0, 4.0], [20.0, 0.0]])
-    rho = np.full(3, 0.5)
+    p_i = np.zeros((2, 2))
+    p_j = np.array([[1.0, 0.0], [0.0, d]])
+    rho = np.full(2, 0.5)
     value = float(ca.Function("sep", [], [separation_penalty(ca.DM(p_i), ca.DM(p_j), ca.DM(rho), spec)])()["o0"])
-
-    def softplus(x):
-        return np.logaddexp(0.0, 2.0 * x) / 2.0
-
-    assert value == pytest.approx(softplus(6.0 - 3.5) + softplus(6.0 - 19.5), rel=1e-6)
-    assert value == pytest.approx(2.5, abs=0.01)  # a hinge: 2.5 m inside at step 1, nothing at step 2
+    assert value == pytest.approx(inside, rel=1e-6, abs=1e-12)
 
 
 def test_potential_is_weak_where_the_separation_penalty_is_not():
     """A plan that meets the neighbour at one step of 21 and is 20 m off at the others: the
     potential, R_min over a near-uniform mean distance, stays about 0.26; the separation
-    penalty pays the full 6 m of that one step (decisions D49)."""
+    penalty pays the full 6 m of that one step, less its rounded corner's 1 / (2 beta) (decisions D49)."""
     spec = CollisionSpec(r_min=5.0)
     p_i = np.zeros((21, 2))
     p_j = np.tile([20.0, 0.0], (21, 1))
@@ -82,7 +79,7 @@ def test_potential_is_weak_where_the_separation_penalty_is_not():
     rho = np.zeros(21)
     assert exact_potential(p_i, p_j, rho, spec) < 0.3
     value = float(ca.Function("sep", [], [separation_penalty(ca.DM(p_i), ca.DM(p_j), ca.DM(rho), spec)])()["o0"])
-    assert value == pytest.approx(6.0, abs=0.01)
+    assert value == pytest.approx(6.0 - 0.25, abs=0.01)
 
 
 def test_smooth_potential_converges_to_exact():
