@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -64,27 +65,29 @@ def dask_cluster(tmp_path):
 def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypatch, dask_cluster, triangle_sweep):
     monkeypatch.chdir(ROOT)
     address, workers = dask_cluster
-    _, here = triangle_sweep  # the same grid, run here
+    local, here = triangle_sweep  # the same grid, run here
     triangle, param, seeds, duration = SWEEP
     params = [parse_param(param)]
-    there = sweep(triangle, params, seeds, tmp_path / "there", jobs=1, duration=duration, scheduler=address)
+    out = tmp_path / "there"
+    # cell 0 as the local sweep left it: the cluster runs cell 1 alone (its delays U(0.1, 4.0), not the
+    # shipped scenario's: the parameter reached the worker) and resumes cell 0 (one fleet run fewer)
+    shutil.copytree(local / "cell-0000", out / "cell-0000")
+    there = sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address)
     assert [r["status"] for r in there] == ["ok", "ok"]
     # lockstep: the same seed gives the same run wherever it runs
     assert pd.DataFrame(there).drop(columns="wall_time_s").equals(here.drop(columns="wall_time_s"))
     lost = here["packets.lost_threshold"]
     assert here.loc[0, "packets.sent"] > 0 and lost[0] == 0 < lost[1]  # two runs the delays tell apart
-    cells = [tmp_path / "there" / f"cell-{r['cell']:04d}" for r in there]
-    ran_on = {(c / WORKER_FILE).read_text().strip() for c in cells}
-    assert ran_on and ran_on <= workers, (ran_on, workers)  # each cell ran in a worker process
-    for c in cells:  # a cell's directory lands as the local sweep writes it
-        summary = json.loads((c / "run" / "summary.json").read_text())
-        assert summary["complete"] is True and (c / "log.txt").stat().st_size > 0
-        assert (c / "exit_code").read_text().strip() == "0"
-    assert (tmp_path / "there" / "table.csv").read_text().count("\n") == 3
+    cell = out / "cell-0001"
+    assert (cell / WORKER_FILE).read_text().strip() in workers  # it ran in a worker process
+    summary = json.loads((cell / "run" / "summary.json").read_text())  # it landed as a local cell does
+    assert summary["complete"] is True and (cell / "log.txt").stat().st_size > 0
+    assert (cell / "exit_code").read_text().strip() == "0"
+    assert (out / "table.csv").read_text().count("\n") == 3
     # resumed, nothing runs again: no task reaches the cluster
-    stamps = {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
-    assert sweep(triangle, params, seeds, tmp_path / "there", jobs=1, duration=duration, scheduler=address) == there
-    assert stamps == {f: f.stat().st_mtime_ns for f in (tmp_path / "there").glob("cell-*/run/summary.json")}
+    stamps = {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
+    assert sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address) == there
+    assert stamps == {f: f.stat().st_mtime_ns for f in out.glob("cell-*/run/summary.json")}
 
 
 def test_agents_and_the_cli_do_not_load_dask():
