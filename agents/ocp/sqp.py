@@ -34,24 +34,18 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dsyevd
 
 from agents.ocp.codegen import Codegen, default_mode, load, submit
 from agents.ocp.codegen import key as codegen_key
+from agents.ocp.convexify import convexified, working_gradients
 from agents.ocp.qp import DenseQp
 
-# Eigenvalue floor relative to the largest |eigenvalue|: keeps the QP
-# strictly convex with a condition number at most 1e8.
-EIG_FLOOR = 1e-8
 ARMIJO = 1e-4
 MAX_BACKTRACKS = 30
 # A QP step predicting less decrease than this, relative to max(1, |f|), is
 # below what the merit can resolve in double precision (costs are O(1e3)):
 # at a feasible point it means the point is stationary.
 NOISE = 1e-10
-# The weights rho, relative to the Hessian's largest entry, tried on the working constraints
-# before the eigenvalues are reflected (decisions D-Q5).
-AUGMENT_RHO = (1.0, 100.0)
 # Stationarity below which the termination test tries the last full step's Hessian first: of the
 # crossing bench's tries above it, 3 in 325 ended the solve (decisions D-Q1).
 STALE_STATIONARITY = 1e-4
@@ -152,55 +146,7 @@ class DenseSqp:
         functions = functions or derivatives(fg)
         self._eval, self._hess, self._merit_eval = (Buffered(fn) for fn in functions)
         self._n_curved = self._hess.function.size1_out(0)  # the variables after these enter linearly
-        self._linear = np.arange(self._n_curved, self.nw)
         self._qp_solver = DenseQp(self.nw, self.ng)
-
-    def _working_rows(self, w, jg, lam_g, lam_x, lbx, ubx) -> np.ndarray:
-        """The gradients, over the curved variables, of the constraints taken as active at w: the bounds
-        w sits on or whose multiplier is nonzero, the rows with a nonzero multiplier."""
-        k = self._n_curved
-        on = (w[:k] <= lbx[:k]) | (w[:k] >= ubx[:k]) | (lam_x[:k] != 0)
-        return np.vstack([np.eye(k)[on], jg[lam_g != 0, :k]])
-
-    @staticmethod
-    def _augmented(h: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float] | None:
-        """h + rho a'a for the first rho of AUGMENT_RHO (times h's scale) whose eigenvalues all exceed the
-        floor, and the floor; None if none does. Its curvature in the null space of a, the reduced Hessian
-        of the working constraints, is h's."""
-        scale = max(1.0, np.abs(h).max())
-        floor = EIG_FLOOR * scale
-        aa, shift = a.T @ a, floor * np.eye(h.shape[0])
-        for rho in AUGMENT_RHO[: 1 if not a.size else None]:
-            m = h + (rho * scale) * aa
-            if dpotrf(m - shift, lower=1, clean=0)[1] == 0:
-                return m, floor
-        return None
-
-    def _convexified(self, h: np.ndarray, a: np.ndarray) -> np.ndarray | None:
-        """A positive definite stand-in for the Hessian's curved block h, given the gradients a of the
-        working constraints there: h + rho a'a where that is positive definite (the reduced Hessian
-        kept, so Newton's quadratic convergence: decisions D-Q5), else h with its eigenvalues replaced
-        by their absolute values, floored. The linear variables' zero block gets the floor (as its
-        zero eigenvalues would), so only the curved block is factored (16 of 36 variables for the AUV
-        at Np = 20). None if h is not finite (the eigensolver would not converge)."""
-        if not _finite(h):
-            return None
-        # LAPACK's dsyevd on the lower triangle: CasADi's Hessian is symmetric to the bit, and numpy's
-        # eigh cost 0.5 (h + h') and its wrapper's checks on top (decisions D-Q4)
-        k = self._n_curved
-        hc = np.zeros((self.nw, self.nw))
-        aug = self._augmented(h, a)
-        if aug is not None:
-            hc[:k, :k], floor = aug
-        else:
-            vals, vecs, info = dsyevd(h, lower=1)
-            if info != 0:
-                return None
-            absvals = np.abs(vals)
-            floor = EIG_FLOOR * max(1.0, absvals.max())
-            hc[:k, :k] = (vecs * np.maximum(absvals, floor)) @ vecs.T
-        hc[self._linear, self._linear] = floor
-        return hc
 
     @staticmethod
     def _violation(w, g, lbx, ubx, lbg, ubg) -> float:
@@ -267,7 +213,8 @@ class DenseSqp:
             qp = self._qp(stale, gf, g, jg, w, *bounds) if near else None
             if qp is not None and -self._slope(gf, qp[0], qp[1], nu, l1)[1] <= NOISE * max(1.0, abs(f)):
                 return SqpResult(w, qp[1], qp[2], True, "converged (no resolvable decrease)", it)
-            hc = self._convexified(*self._hess(w, p, lam_g), self._working_rows(w, jg, lam_g, lam_x, lbx, ubx))
+            a = working_gradients(w, jg, lam_g, lam_x, lbx, ubx, self._n_curved)
+            hc = convexified(*self._hess(w, p, lam_g), a, self.nw)
             if hc is None:
                 return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
             qp = self._qp(hc, gf, g, jg, w, *bounds)

@@ -10,6 +10,7 @@ import scipy.linalg as sl
 from agents.controller import Controller, Source
 from agents.models import build_model, linear_model
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, SolverKind, StepParams
+from agents.ocp.convexify import convexified
 from agents.ocp.sqp import DenseSqp, SqpOptions
 from agents.reference import WaypointPath
 from agents.simulate import SimAgent, simulate
@@ -255,7 +256,7 @@ def test_the_hessian_is_decomposed_over_the_curved_variables_only():
     sqp = DenseSqp(w, p, (w[0] - 1) ** 4 + w[0] * w[1] + 3 * w[2] + w[3], ca.vertcat(w[1] ** 2 - w[2]))
     assert sqp._n_curved == 2
     h = np.array([[-2.0, 1.0], [1.0, 2.0]])
-    hc = sqp._convexified(h, np.zeros((0, 2)))  # no working constraints: h is indefinite, reflected
+    hc = convexified(h, np.zeros((0, 2)), 4)  # no working constraints: h is indefinite, reflected
     vals = np.linalg.eigvalsh(h)
     np.testing.assert_allclose(np.linalg.eigvalsh(hc[:2, :2]), np.sort(np.abs(vals)), rtol=1e-12)
     floor = 1e-8 * np.abs(vals).max()

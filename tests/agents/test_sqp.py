@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from agents.ocp import convexify
 from agents.ocp import sqp as sqp_module
 from agents.ocp.sqp import Buffered, DenseSqp
 
@@ -59,7 +60,7 @@ def test_the_working_bound_keeps_the_reduced_hessian_and_newtons_convergence(mon
     roots = np.roots([4.0, -12.0, 14.0, 6.0])  # 4 (w1 - 1)^3 + 2 w1 + 10, expanded
     w1 = roots[np.abs(roots.imag) < 1e-12].real.item()
     kept = DenseSqp(w, p, f, ca.SX(0, 1)).solve(*args)
-    monkeypatch.setattr(sqp_module, "AUGMENT_RHO", ())  # reflection only
+    monkeypatch.setattr(convexify, "AUGMENT_RHO", ())  # reflection only
     reflected = DenseSqp(w, p, f, ca.SX(0, 1)).solve(*args)
     assert kept.success and reflected.success
     np.testing.assert_allclose(kept.w, [1.0, w1], atol=1e-6)  # stationarity 1e-6 of |grad f| = 10, curvature 24

@@ -1,0 +1,66 @@
+"""A positive definite stand-in for the SQP's Hessian, so that its QPs are convex.
+
+First h + rho a'a, with a the gradients of the constraints taken as active at the iterate (its
+working constraints): where that is positive definite it has h's curvature in the null space of
+a, the reduced Hessian, and so keeps Newton's local convergence (decisions D-Q5). Else h's
+eigenvalues are replaced by their absolute values, floored, which keeps the curvature's size
+but changes the reduced Hessian where h is indefinite. Only the block of the curved variables
+is factored; the variables after it (the OCP's slacks) enter f and g linearly, and their zero
+block gets the floor, as its zero eigenvalues would (decisions D63).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.lapack import dpotrf, dsyevd
+
+# Eigenvalue floor relative to the largest |eigenvalue| (or entry): keeps the QP strictly convex
+# with a condition number at most about 1e8.
+EIG_FLOOR = 1e-8
+# The weights rho, relative to the Hessian's largest entry, tried on the working constraints
+# before the eigenvalues are reflected (decisions D-Q5).
+AUGMENT_RHO = (1.0, 100.0)
+
+
+def working_gradients(w, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
+    """The gradients, over the first k (curved) variables, of the constraints taken as active at w: the
+    bounds w sits on or whose multiplier is nonzero, the rows with a nonzero multiplier."""
+    on = (w[:k] <= lbx[:k]) | (w[:k] >= ubx[:k]) | (lam_x[:k] != 0)
+    return np.vstack([np.eye(k)[on], jg[lam_g != 0, :k]])
+
+
+def convexified(h: np.ndarray, a: np.ndarray, n: int) -> np.ndarray | None:
+    """The (n, n) QP Hessian for the curved block h and working gradients a; None if h is not finite
+    (the eigensolver would not converge)."""
+    if not np.isfinite(h).all():
+        return None
+    k = h.shape[0]
+    hc = np.zeros((n, n))
+    aug = _augmented(h, a)
+    if aug is not None:
+        hc[:k, :k], floor = aug
+    else:
+        # LAPACK's dsyevd on the lower triangle: CasADi's Hessian is symmetric to the bit, and numpy's
+        # eigh cost 0.5 (h + h') and its wrapper's checks on top (decisions D-Q4)
+        vals, vecs, info = dsyevd(h, lower=1)
+        if info != 0:
+            return None
+        absvals = np.abs(vals)
+        floor = EIG_FLOOR * max(1.0, absvals.max())
+        hc[:k, :k] = (vecs * np.maximum(absvals, floor)) @ vecs.T
+    linear = np.arange(k, n)
+    hc[linear, linear] = floor
+    return hc
+
+
+def _augmented(h: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """h + rho a'a for the first rho of AUGMENT_RHO (times h's scale) whose eigenvalues all exceed the
+    floor (a Cholesky factorisation of it less the floor), and the floor; None if none does."""
+    scale = max(1.0, np.abs(h).max())
+    floor = EIG_FLOOR * scale
+    aa, shift = a.T @ a, floor * np.eye(h.shape[0])
+    for rho in AUGMENT_RHO[: 1 if not a.size else None]:
+        m = h + (rho * scale) * aa
+        if dpotrf(m - shift, lower=1, clean=0)[1] == 0:
+            return m, floor
+    return None
