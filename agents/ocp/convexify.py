@@ -17,8 +17,9 @@ from scipy.linalg.lapack import dpotrf, dsyevd
 # Eigenvalue floor relative to the largest |eigenvalue| (or entry): keeps the QP strictly convex
 # with a condition number at most about 1e8.
 EIG_FLOOR = 1e-8
-# The weights rho, relative to the Hessian's largest entry, tried on the working constraints
-# before the eigenvalues are reflected (decisions D-Q5).
+# The weights rho, relative to the Hessian's largest entry, tried on the working constraints'
+# unit gradients before the eigenvalues are reflected (decisions D-Q5, D-Q6: 100 as well brought
+# 8 iterations in 1028 and conditions up to 1e10).
 AUGMENT_RHO = (1.0, 100.0)
 
 
@@ -26,7 +27,11 @@ def working_gradients(w, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
     """The gradients, over the first k (curved) variables, of the constraints taken as active at w: the
     bounds w sits on or whose multiplier is nonzero, the rows with a nonzero multiplier."""
     on = (w[:k] <= lbx[:k]) | (w[:k] >= ubx[:k]) | (lam_x[:k] != 0)
-    return np.vstack([np.eye(k)[on], jg[lam_g != 0, :k]])
+    rows = jg[lam_g != 0, :k]
+    # unit rows: rho a'a then adds at most rho per row to the scale (a row's gradient of norm 85 made
+    # a QP Hessian of condition 7e13 that DAQP could not solve, decisions D-Q6)
+    rows = rows / np.maximum(np.linalg.norm(rows, axis=1, keepdims=True), np.finfo(float).tiny)
+    return np.vstack([np.eye(k)[on], rows])
 
 
 def convexified(h: np.ndarray, a: np.ndarray, n: int) -> np.ndarray | None:

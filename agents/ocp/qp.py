@@ -16,6 +16,13 @@ import numpy as np
 # DAQP 0.11's warm start at a point that is no KKT point (exit flag 1, zero multipliers); its own
 # large number does not (tests/agents/test_qp.py).
 INF = 1e30
+# The rows' violation DAQP may leave (its default 1e-6): times the merit's penalty weight it can
+# exceed the decrease a QP step predicts near an optimum (decisions D-Q6).
+PRIMAL_TOL = 1e-9
+# DAQP's proximal weight for a QP it failed: the transitions' swaps had QPs (36 variables, the
+# slacks' curvature at the floor) on which DAQP cycled from warm and cold starts alike and which
+# its proximal iterations (and qpOASES) solved (decisions D-Q6).
+PROXIMAL = 1e-6
 # DAQP's exit flags below zero (daqp's api/types.h): a failed QP, which fails the solve
 _FAILURES = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration limit", -5: "nonconvex",
              -6: "overdetermined initial working set", -7: "time limit", -8: "unsupported"}
@@ -39,16 +46,26 @@ class DenseQp:
         self._upper[:n], self._upper[n:], self._lower[:n], self._lower[n:] = ubx, uba, lbx, lba
         np.clip(self._upper, -INF, INF, out=self._upper)
         np.clip(self._lower, -INF, INF, out=self._lower)
-        if self._model is None:
-            self._model = daqp.Model()
-            self._model.setup(self._H, self._q, self._A, self._upper, self._lower)
-        else:  # the working set of the last solve stays; DAQP rejects an update of an empty A
+        warm = self._model is not None
+        if warm:  # the working set of the last solve stays; DAQP rejects an update of an empty A
             self._model.update(H=self._H, f=self._q, A=self._A if self._A.size else None, bupper=self._upper,
                                blower=self._lower)
-        d, _, flag, info = self._model.solve()
+        d, flag, info = self._solved(warm)
+        if flag < 0:  # once more, cold and proximal; the next QP starts from an empty working set
+            d, flag, info = self._solved(False, PROXIMAL)
+            self._model = None
         if flag < 0:
             self.status = f"{_FAILURES.get(flag, 'failed')} (DAQP exit flag {flag})"
-            self._model = None  # the next QP starts from an empty working set
             return None
         lam = info["lam"]
         return d, lam[n:], lam[:n]
+
+    def _solved(self, warm: bool, eps_prox: float | None = None):
+        """DAQP's answer (d, exit flag, info) from the updated workspace, or from a new one (an empty
+        working set), with proximal iterations of weight eps_prox if given."""
+        if not warm:
+            self._model = daqp.Model()
+            self._model.settings = {"primal_tol": PRIMAL_TOL, **({} if eps_prox is None else {"eps_prox": eps_prox})}
+            self._model.setup(self._H, self._q, self._A, self._upper, self._lower)
+        d, _, flag, info = self._model.solve()
+        return d, flag, info

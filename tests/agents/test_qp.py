@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agents.ocp.qp import DenseQp
 
@@ -32,8 +33,12 @@ def test_the_kkt_points_of_a_sequence_of_qps_with_casadi_signs():
     np.testing.assert_allclose(H @ d + Q + A.T @ lam_a + lam_x, 0.0, atol=1e-12)
 
 
-def test_an_infeasible_qp_says_so_and_the_next_one_starts_afresh():
+@pytest.mark.parametrize("warm", [False, True])
+def test_an_infeasible_qp_says_so_and_the_next_one_starts_afresh(warm):
+    """d0 + d1 = 1 with |d| <= 0.1, in a new workspace or after a solved QP (then tried once more cold)."""
     qp = DenseQp(2, 1)
+    if warm:
+        qp.solve(H, Q, A, np.array([-np.inf]), np.array([1.0]), *FREE)
     assert qp.solve(H, Q, A, np.array([1.0]), np.array([1.0]), np.full(2, -0.1), np.full(2, 0.1)) is None
     assert qp.status.startswith("infeasible")
     d, _, _ = qp.solve(H, Q, A, np.array([-np.inf]), np.array([1.0]), *FREE)
