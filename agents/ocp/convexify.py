@@ -12,7 +12,6 @@ block gets the floor, as its zero eigenvalues would (decisions D63).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf, dsyevd
 
 # Eigenvalue floor relative to the largest |eigenvalue| (or entry): keeps the QP strictly convex
 # with a condition number at most about 1e8.
@@ -45,11 +44,10 @@ def convexified(h: np.ndarray, a: np.ndarray, n: int) -> np.ndarray | None:
     if aug is not None:
         hc[:k, :k], floor = aug
     else:
-        # LAPACK's dsyevd on the lower triangle: CasADi's Hessian is symmetric to the bit, and numpy's
-        # eigh cost 0.5 (h + h') and its wrapper's checks on top (decisions D-Q4)
-        vals, vecs, info = dsyevd(h, lower=1)
-        if info != 0:
-            return None
+        # eigh reads the lower triangle: CasADi's Hessian is symmetric to the bit, so no 0.5 (h + h')
+        # (decisions D-Q4; scipy's LAPACK wrapper was cheaper still, but scipy in the agents started
+        # a second BLAS thread pool in the fork server)
+        vals, vecs = np.linalg.eigh(h)
         absvals = np.abs(vals)
         floor = EIG_FLOOR * max(1.0, absvals.max())
         hc[:k, :k] = (vecs * np.maximum(absvals, floor)) @ vecs.T
@@ -66,6 +64,9 @@ def _augmented(h: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, float] | None:
     aa, shift = a.T @ a, floor * np.eye(h.shape[0])
     for rho in AUGMENT_RHO[: 1 if not a.size else None]:
         m = h + (rho * scale) * aa
-        if dpotrf(m - shift, lower=1, clean=0)[1] == 0:
-            return m, floor
+        try:
+            np.linalg.cholesky(m - shift)
+        except np.linalg.LinAlgError:  # not positive definite: a larger rho, or the reflection
+            continue
+        return m, floor
     return None

@@ -58,6 +58,9 @@ class DenseQp:
             self.status = f"{_FAILURES.get(flag, 'failed')} (DAQP exit flag {flag})"
             return None
         lam = info["lam"]
+        # DAQP leaves a variable on an active bound within rounding of it (a slack at 9e-16, not 0):
+        # on the bound exactly, as qpOASES put it (decisions D-Q6)
+        d = np.where(lam[:n] > 0, self._upper[:n], np.where(lam[:n] < 0, self._lower[:n], d))
         return d, lam[n:], lam[:n]
 
     def _solved(self, warm: bool, eps_prox: float | None = None):
