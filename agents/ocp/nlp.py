@@ -149,20 +149,10 @@ def _potential(pb: OcpProblem, sym: _Symbols, zs: list) -> tuple[ca.SX, ca.SX]:
         pos = list(pb.model.position)
         Z = ca.horzcat(*zs).T
         for j in range(pb.n_neighbours):
-            mine, theirs, rho = Z[:, pos], sym.plans[j].T[:, pos], sym.rho
-            phi += sym.active[j] * smooth_potential(mine, theirs, rho, pb.collision)
-            if pb.model.coast_rate is not None:  # and where both plans coast to rest (decisions D-M3)
-                mine, theirs = ca.vertcat(mine, _rest_point(Z, pb)), ca.vertcat(theirs, _rest_point(sym.plans[j].T, pb))
-                rho = ca.vertcat(rho, rho[-1])
-            separation += sym.active[j] * separation_penalty(mine, theirs, rho, pb.collision)
+            mine, theirs = Z[:, pos], sym.plans[j].T[:, pos]
+            phi += sym.active[j] * smooth_potential(mine, theirs, sym.rho, pb.collision)
+            separation += sym.active[j] * separation_penalty(mine, theirs, sym.rho, pb.collision)
     return phi, separation
-
-
-def _rest_point(Z: ca.SX, pb: OcpProblem) -> ca.SX:
-    """Where a plan's vehicle comes to rest coasting from its last step: a vehicle without brakes
-    travels its speed over the coast rate further (linear drag). Two vehicles that cut thrust while
-    drifting towards each other met 5-10 s later, beyond every 2 s horizon."""
-    return Z[-1, list(pb.model.position)] + Z[-1, [3, 4]] / pb.model.coast_rate
 
 
 def _hard_rows(pb: OcpProblem, xs: list, zs: list, goal: ca.SX) -> ca.SX:
