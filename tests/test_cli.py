@@ -26,7 +26,7 @@ def test_bad_arguments_give_one_line(args):
 
 
 def test_bench_codecs_json_is_one_object():
-    # its own process: what C++ code (qpOASES) writes to file descriptor 1 must not reach stdout either
+    # its own process: what C++ code (IPOPT, CasADi plugins) writes to file descriptor 1 must not reach stdout either
     r = dnmpc("bench", "codecs", "--plans", "3", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)  # the whole stdout is one JSON document

@@ -37,7 +37,7 @@ def turn_rate_limit(T: float, inertia: float, mu2: float, r: float, wmax: float)
     """(z, u) -> u with the thrust difference clamped so the turn rate after one step T stays within
     wmax: the yaw equation is linear, thetadot+ = a thetadot + b (uR - uL) with a = exp(-mu2 T / I),
     b = r (1 - a) / mu2 for an input held over the step. The terminal law's tail uses it (decisions
-    D-M2): unclamped, a tail after a swerve spun the AUV at up to 16 rad/s against a bound of 1."""
+    D81): unclamped, a tail after a swerve spun the AUV at up to 16 rad/s against a bound of 1."""
     z, u = ca.SX.sym("z", 6), ca.SX.sym("u", 2)
     a = float(np.exp(-mu2 * T / inertia))
     b = r * (1 - a) / mu2

@@ -26,9 +26,9 @@ class VehicleModel:
     straight ahead, the terminal law's u_ref, D11) and ``state_is_output``
     (x is z itself: the heading-frame terminal gain applies, D17), ``coast_rate``
     (an own goal's path slows down as the vehicle coasts to rest, D31), ``turn_rate_max``
-    (a speed bound in collision avoidance: the speed whose turn at this rate fits in R_min, D-M1),
+    (a speed bound in collision avoidance: the speed whose turn at this rate fits in R_min, D80),
     ``tail_limit`` ((z, u) -> the input nearest u that keeps the constrained rows in their boxes one
-    step on, applied by the terminal law before the input box, D-M2).
+    step on, applied by the terminal law before the input box, D81).
     """
 
     name: str

@@ -73,7 +73,7 @@ def separation_penalty(p_i: ca.SX, p_j: ca.SX, rho: ca.SX, spec: CollisionSpec) 
     meets a neighbour at one step and stays far at the others costs little (Phi ~ 1 at a touch):
     it repels, it does not forbid. Step 0 is the measured state, which no decision moves. The
     hinge is exactly 0 outside the margin: a softplus's tail, from seven neighbours 11.5 m off,
-    outweighed a parked vehicle's pull to a goal 1.4 m away (decisions D-M5).
+    outweighed a parked vehicle's pull to a goal 1.4 m away (decisions D84).
     """
     dist = ca.sqrt(ca.sum2((p_i - p_j) ** 2) + NORM_EPS**2) - rho
     inside = _hinge(spec.r_min + spec.separation_margin - dist, 1.0 / spec.sharpness)
@@ -87,7 +87,7 @@ def speed_excess(velocity: ca.SX, limit: float) -> ca.SX:
     The AUV's speed is bounded only nominally (80 m/s) and it accelerates at up to 16 m/s^2: under
     the separation penalty of several neighbours at once a plan dashed and looped at 16 m/s, where a
     turn at the rate bound takes a circle of 16 m. ``limit`` is the speed whose turn at the rate
-    bound fits in R_min (decisions D-M1). Step 0 is the measured state, which no decision moves.
+    bound fits in R_min (decisions D80). Step 0 is the measured state, which no decision moves.
     """
     speed = ca.sqrt(ca.sum2(velocity**2) + NORM_EPS**2)
     return ca.sumsqr(ca.fmax(speed[1:, :] - limit, 0))

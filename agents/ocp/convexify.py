@@ -2,7 +2,7 @@
 
 First h + rho a'a, with a the gradients of the constraints taken as active at the iterate (its
 working constraints): where that is positive definite it has h's curvature in the null space of
-a, the reduced Hessian, and so keeps Newton's local convergence (decisions D-Q5). Else h's
+a, the reduced Hessian, and so keeps Newton's local convergence (decisions D74). Else h's
 eigenvalues are replaced by their absolute values, floored, which keeps the curvature's size
 but changes the reduced Hessian where h is indefinite. Only the block of the curved variables
 is factored; the variables after it (the OCP's slacks) enter f and g linearly, and their zero
@@ -17,7 +17,7 @@ import numpy as np
 # with a condition number at most about 1e8.
 EIG_FLOOR = 1e-8
 # The weights rho, relative to the Hessian's largest entry, tried on the working constraints'
-# unit gradients before the eigenvalues are reflected (decisions D-Q5, D-Q6: 100 as well brought
+# unit gradients before the eigenvalues are reflected (decisions D74, D79: 100 as well brought
 # 8 iterations in 1028 and conditions up to 1e10).
 AUGMENT_RHO = (1.0, 100.0)
 
@@ -28,7 +28,7 @@ def working_gradients(w, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
     on = (w[:k] <= lbx[:k]) | (w[:k] >= ubx[:k]) | (lam_x[:k] != 0)
     rows = jg[lam_g != 0, :k]
     # unit rows: rho a'a then adds at most rho per row to the scale (a row's gradient of norm 85 made
-    # a QP Hessian of condition 7e13 that DAQP could not solve, decisions D-Q6)
+    # a QP Hessian of condition 7e13 that DAQP could not solve, decisions D79)
     rows = rows / np.maximum(np.linalg.norm(rows, axis=1, keepdims=True), np.finfo(float).tiny)
     return np.vstack([np.eye(k)[on], rows])
 
@@ -45,7 +45,7 @@ def convexified(h: np.ndarray, a: np.ndarray, n: int) -> np.ndarray | None:
         hc[:k, :k], floor = aug
     else:
         # eigh reads the lower triangle: CasADi's Hessian is symmetric to the bit, so no 0.5 (h + h')
-        # (decisions D-Q4; scipy's LAPACK wrapper was cheaper still, but scipy in the agents started
+        # (decisions D73; scipy's LAPACK wrapper was cheaper still, but scipy in the agents started
         # a second BLAS thread pool in the fork server)
         vals, vecs = np.linalg.eigh(h)
         absvals = np.abs(vals)

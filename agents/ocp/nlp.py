@@ -82,7 +82,7 @@ def transcribe(pb: OcpProblem) -> Nlp:
         cost = J + pb.potential_scale * phi  # [5.95]
     if pb.collision is not None:  # the pairwise separation beside the potential (decisions D49)
         cost = cost + pb.collision.separation_weight * separation
-    if pb.collision is not None and pb.collision.speed_limit is not None:  # (decisions D-M1)
+    if pb.collision is not None and pb.collision.speed_limit is not None:  # (decisions D80)
         cost = cost + SPEED_WEIGHT * speed_excess(ca.horzcat(*zs).T[:, [3, 4]], pb.collision.speed_limit)
     cost = cost + pb.slack_penalty * ca.sum1(sym.slack)  # exact L1 penalty of the soft constraints
     h = _hard_rows(pb, xs, zs, sym.goal)
@@ -100,7 +100,7 @@ def transcribe(pb: OcpProblem) -> Nlp:
 
 def terminal_law(pb: OcpProblem) -> ca.Function:
     """u = sat(u_ref + K (z - g)) [3.14], the thrust difference first limited to what keeps the turn
-    rate in its box (the model's tail_limit, decisions D-M2); the controller's fallback uses it too."""
+    rate in its box (the model's tail_limit, decisions D81); the controller's fallback uses it too."""
     mdl = pb.model
     z, g, u_ref = ca.SX.sym("z", mdl.nz), ca.SX.sym("g", mdl.nz), ca.SX.sym("u_ref", mdl.m)
     e = z - g
@@ -109,7 +109,7 @@ def terminal_law(pb: OcpProblem) -> ca.Function:
         e = ca.vertcat(c * e[0] + s * e[1], -s * e[0] + c * e[1], e[2],
                        c * e[3] + s * e[4], -s * e[3] + c * e[4], e[5:])
     u = u_ref + ca.DM(pb.K) @ e
-    if mdl.tail_limit is not None:  # the constrained rows kept in their boxes by the tail (decisions D-M2)
+    if mdl.tail_limit is not None:  # the constrained rows kept in their boxes by the tail (decisions D81)
         u = mdl.tail_limit(z, u)
     u = ca.fmin(ca.fmax(u, ca.DM(mdl.u_lower)), ca.DM(mdl.u_upper))
     return ca.Function("terminal_law", [z, g, u_ref], [u])

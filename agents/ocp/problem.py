@@ -29,7 +29,7 @@ SLACK_PENALTY = 1e4
 SEPARATION_WEIGHT = 1e3
 SEPARATION_MARGIN = 1.0
 # The speed bound's price, per (m/s)^2 above it and step: a metre per second over it for the horizon
-# outweighs the separation penalty of several neighbours at once (1e4-5e4, decisions D-M1).
+# outweighs the separation penalty of several neighbours at once (1e4-5e4, decisions D80).
 SPEED_WEIGHT = 1e4
 
 
@@ -76,7 +76,7 @@ class CollisionSpec:
     separation_weight: float = SEPARATION_WEIGHT
     separation_margin: float = SEPARATION_MARGIN
     # The speed at which a vehicle can still turn away from a neighbour (collision_potential.speed_excess,
-    # decisions D-M1); the fleet coordinates' velocity rows (3, 4) above it cost SPEED_WEIGHT. None: off.
+    # decisions D80); the fleet coordinates' velocity rows (3, 4) above it cost SPEED_WEIGHT. None: off.
     speed_limit: float | None = None
 
     def __post_init__(self):

@@ -3,7 +3,7 @@
 min 0.5 d' H d + q' d  s.t.  lbx <= d <= ubx, lba <= A d <= uba, with H positive definite (the
 SQP's convexified Hessian). The SQP's QPs of one solve and of consecutive steps differ little, so
 the working set of the last one is the first guess of the next: the median QP of the crossing
-bench then takes one DAQP iteration (decisions D-Q3). DAQP keeps pointers to the arrays it was
+bench then takes one DAQP iteration (decisions D72). DAQP keeps pointers to the arrays it was
 set up with, so the problem data live in buffers of this object, refilled in place.
 """
 
@@ -17,11 +17,11 @@ import numpy as np
 # large number does not (tests/agents/test_qp.py).
 INF = 1e30
 # The rows' violation DAQP may leave (its default 1e-6): times the merit's penalty weight it can
-# exceed the decrease a QP step predicts near an optimum (decisions D-Q6).
+# exceed the decrease a QP step predicts near an optimum (decisions D79).
 PRIMAL_TOL = 1e-9
 # DAQP's proximal weight for a QP it failed: the transitions' swaps had QPs (36 variables, the
 # slacks' curvature at the floor) on which DAQP cycled from warm and cold starts alike and which
-# its proximal iterations (and qpOASES) solved (decisions D-Q6).
+# its proximal iterations (and qpOASES) solved (decisions D79).
 PROXIMAL = 1e-6
 # DAQP's exit flags below zero (daqp's api/types.h): a failed QP, which fails the solve
 _FAILURES = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration limit", -5: "nonconvex",
@@ -59,7 +59,7 @@ class DenseQp:
             return None
         lam = info["lam"]
         # DAQP leaves a variable on an active bound within rounding of it (a slack at 9e-16, not 0):
-        # on the bound exactly, as qpOASES put it (decisions D-Q6)
+        # on the bound exactly, as qpOASES put it (decisions D79)
         d = np.where(lam[:n] > 0, self._upper[:n], np.where(lam[:n] < 0, self._lower[:n], d))
         return d, lam[n:], lam[:n]
 

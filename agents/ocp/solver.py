@@ -66,7 +66,7 @@ class OcpSolver:
             self._solver = ca.nlpsol("ocp", "ipopt", {"x": nlp.w, "p": nlp.p, "f": nlp.cost, "g": nlp.g},
                                      _IPOPT_OPTIONS)
         self.terminal_law = nlp.terminal_law
-        # through its buffer: the DM call cost 330 us of CPU against 54, twice per solve (decisions D-Q2)
+        # through its buffer: the DM call cost 330 us of CPU against 54, twice per solve (decisions D71)
         self._trajectory = Buffered(nlp.trajectory)
         self._n_box, self._n_terminal, self._n_slack, self._rows = nlp.n_box, nlp.n_terminal, nlp.n_slack, nlp.rows
         self._lbx, self._ubx = nlp.lbx, nlp.ubx

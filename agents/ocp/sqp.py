@@ -47,7 +47,7 @@ MAX_BACKTRACKS = 30
 # at a feasible point it means the point is stationary.
 NOISE = 1e-10
 # Stationarity below which the termination test tries the last full step's Hessian first: of the
-# crossing bench's tries above it, 3 in 325 ended the solve (decisions D-Q1).
+# crossing bench's tries above it, 3 in 325 ended the solve (decisions D70).
 STALE_STATIONARITY = 1e-4
 
 
@@ -207,7 +207,7 @@ class DenseSqp:
             feasible = viol <= opt.tol_pr
             # After a full step to a nearly stationary point the last Hessian models it well enough to
             # tell that no resolvable decrease is left (most solves end so), at the price of a QP, not
-            # a Hessian and its decomposition (decisions D-Q1); where it predicts a decrease, the exact
+            # a Hessian and its decomposition (decisions D70); where it predicts a decrease, the exact
             # Hessian's QP steps as before.
             near = stale is not None and feasible and stat <= STALE_STATIONARITY
             qp = self._qp(stale, gf, g, jg, w, *bounds) if near else None

@@ -89,7 +89,7 @@ def train_hidden(s, xn, a, b, iterations: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 # np.linalg.solve's own gufuncs, called without its per-call checks and error-state context, which cost
-# two thirds of a small fit's solve (decisions D-E1); same LAPACK routine, same bits. A singular system
+# two thirds of a small fit's solve (decisions D75); same LAPACK routine, same bits. A singular system
 # gives NaN where np.linalg.solve raises: a residual that is not finite rejects the LM step that made it.
 _SOLVE, _SOLVE1 = np.linalg._umath_linalg.solve, np.linalg._umath_linalg.solve1
 

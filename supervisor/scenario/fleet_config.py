@@ -46,7 +46,7 @@ def own_path(sc: FleetScenario, a) -> WaypointPath | None:
 
 
 def speed_limit(sc: FleetScenario, model) -> float | None:
-    """The speed at which a turn at the model's turn-rate bound fits in R_min (decisions D-M1); None
+    """The speed at which a turn at the model's turn-rate bound fits in R_min (decisions D80); None
     for a model without one (the unicycle's speed is an input, bounded)."""
     return None if model.turn_rate_max is None else sc.r_min * model.turn_rate_max
 

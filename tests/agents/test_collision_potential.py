@@ -110,7 +110,7 @@ def test_spec_validation(kwargs, match):
 
 def test_speed_excess_closed_form():
     """Speeds (9, 3, 6.5) against a bound of 5: the squared excess after the measured step, 1.5^2;
-    the step-0 speed of 9 is the measured state's, and 3 is within the bound (decisions D-M1)."""
+    the step-0 speed of 9 is the measured state's, and 3 is within the bound (decisions D80)."""
     v = np.array([[9.0, 0.0], [0.0, 3.0], [3.9, 5.2]])
     value = float(ca.Function("speed", [], [speed_excess(ca.DM(v), 5.0)])()["o0"])
     assert value == pytest.approx(1.5**2, rel=1e-6)

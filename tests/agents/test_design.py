@@ -172,7 +172,7 @@ def design_json(capsys, *args: str) -> dict:
 
 
 def test_design_cli_json(tmp_path):
-    # its own process: what C++ code (qpOASES) writes to file descriptor 1 must not reach stdout either
+    # its own process: what C++ code (IPOPT, CasADi plugins) writes to file descriptor 1 must not reach stdout either
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", SCENARIO, "--json", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr

@@ -236,7 +236,7 @@ def test_an_infeasible_qp_fails_the_solve_with_its_status():
     res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -0.1), np.full(2, 0.1), np.ones(1), np.ones(1))
     assert not res.success and res.iterations == 0
     assert res.status.startswith("QP failed: ") and "infeasib" in res.status
-    # the next problem is solved: a failed QP leaves no hot start behind that refuses it (D-M4)
+    # the next problem is solved: a failed QP leaves no hot start behind that refuses it (D83)
     res = sqp.solve(np.zeros(2), np.zeros(0), np.full(2, -1.0), np.full(2, 1.0), np.ones(1), np.ones(1))
     assert res.success, res.status
     np.testing.assert_allclose(res.w, [0.5, 0.5], atol=1e-8)
@@ -273,7 +273,7 @@ def test_the_terminal_law_keeps_the_auv_turn_rate_in_its_box(limited):
     """A goal at rest 10 m behind and to the side of an AUV cruising at 2 m/s, one free decision:
     the terminal law's tail turns it round. With the model's tail limit the turn rate stays within
     its bound at every step of the plan and no slack is paid; without it (the plain saturation of
-    [3.14]) the tail spins the vehicle beyond the bound (decisions D-M2)."""
+    [3.14]) the tail spins the vehicle beyond the bound (decisions D81)."""
     from dataclasses import replace
 
     from agents.design.cruise_law import cruise_gain

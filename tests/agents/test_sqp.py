@@ -28,7 +28,7 @@ def _counting(sqp: DenseSqp) -> list[str]:
 
 def test_the_termination_test_after_a_full_step_reuses_the_last_hessian(monkeypatch):
     """A smooth problem with its constraint active at the optimum: the solve ends by the test that no
-    resolvable decrease is left, done with the last step's Hessian (decisions D-Q1). It ends at the
+    resolvable decrease is left, done with the last step's Hessian (decisions D70). It ends at the
     same point as the test with a fresh Hessian, which costs one Hessian more."""
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
     f = (w[0] - 1) ** 2 + (w[1] - 2) ** 2 + 0.1 * w[0] ** 4 + 0.1 * ca.exp(w[1])
@@ -52,7 +52,7 @@ def test_the_termination_test_after_a_full_step_reuses_the_last_hessian(monkeypa
 def test_the_working_bound_keeps_the_reduced_hessian_and_newtons_convergence(monkeypatch):
     """f = -10 w0^2 + 10 w0 w1 + (w1 - 1)^4 + w1^2 with w0 <= 1: the Hessian is indefinite everywhere,
     but at the bound the reduced Hessian (the w1 block) is positive. Adding rho e0 e0' keeps it, so the
-    steps are Newton's on w1 (decisions D-Q5); reflecting the eigenvalues changes it and the
+    steps are Newton's on w1 (decisions D74); reflecting the eigenvalues changes it and the
     convergence is slower. Both end at the root of 10 + 4 (w1 - 1)^3 + 2 w1 = 0."""
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
     f = -10 * w[0] ** 2 + 10 * w[0] * w[1] + (w[1] - 1) ** 4 + w[1] ** 2
