@@ -62,21 +62,31 @@ def import_cpu_s() -> float:
                                 env={**os.environ, **ONE_THREAD}).stdout)
 
 
+def up_triangle(out, duration: float, **env: str) -> tuple[subprocess.CompletedProcess, dict, dict]:
+    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--duration",
+                        str(duration), "--out", str(out), "--no-figures"], capture_output=True, text=True,
+                       timeout=300, env={**os.environ, **env})
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    return r, s, {p["id"]: p for p in s["processes"] if p["role"] == "agent"}
+
+
 def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(tmp_path):
     start = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", "scenarios/triangle.toml", "--duration",
-                        "1", "--out", str(tmp_path), "--no-figures"], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-3000:]
+    r, s, agents = up_triangle(tmp_path / "forked", 1)
     said = {int(i): int(p) for i, p in re.findall(r"\[agent (\d)\] agent \d ready \(pid (\d+)\)", r.stderr)}
-    s = json.loads((tmp_path / "summary.json").read_text())
-    agents = {p["id"]: p for p in s["processes"] if p["role"] == "agent"}
     assert {i: p["pid"] for i, p in agents.items()} == said and len(set(said.values())) == 3
     assert all(p["exit_code"] == 0 for p in agents.values()) and s["complete"] is True
-    imports = import_cpu_s()
-    # Forked after the server's imports: each agent's CPU to its first solve is less than them alone.
-    assert all(p["first_solve_cpu_s"] < imports for p in agents.values()), (imports, agents)
     assert all(0 < p["first_solve_s"] < time.monotonic() - start for p in agents.values())
     assert "agents start by exec" not in r.stderr
+    # The same agents started by exec (a BLAS pool makes the server refuse, the launcher's fallback)
+    # spend their imports before the first solve as well; forked ones do not. The solver's build and
+    # first solve are the same in both, so the difference is the imports, of which half must show.
+    r, _, execd = up_triangle(tmp_path / "exec", 0.2, OPENBLAS_NUM_THREADS="2")
+    assert "agents start by exec" in r.stderr
+    imports = import_cpu_s()
+    forked_cpu = max(p["first_solve_cpu_s"] for p in agents.values())
+    assert forked_cpu < min(p["first_solve_cpu_s"] for p in execd.values()) - 0.5 * imports, (imports, execd)
 
 
 def test_spawns_in_a_row_each_get_their_own_child_even_when_it_exits_at_once(server):
