@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.buffered import Buffered
 from agents.controller import Controller, Source
-from agents.models.base import Evaluator, VehicleModel
+from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
 from agents.reference import PathClock, WaypointPath, slot_approach, unwrap_heading
@@ -95,7 +96,7 @@ class Agent:
                         heading_frame=cfg.K is not None,
                         collision=cfg.collision, constrained_states=cfg.constrained_states)
         self.controller = Controller(OcpSolver(pb))
-        self.output = Evaluator(cfg.model.output)  # z = output(x, u) per step, without CasADi's call overhead
+        self.output = Buffered(cfg.model.output)  # z = output(x, u) per step, without CasADi's call overhead
         self.codec = CodecGuard(cfg.codec, cfg.xi_N, tuple(cfg.model.position))
         self.plans: dict[int, _Known] = {}
         self.leader_plan: _Known | None = None
@@ -200,7 +201,7 @@ class Agent:
         """One sampling instant at (estimated) reference time t."""
         cfg = self.cfg
         mdl = cfg.model
-        z0 = self.output(x, cfg.u_cruise)
+        z0 = self.output(x, cfg.u_cruise)[0].ravel()
         times = t + mdl.T * np.arange(cfg.Np + 1)
         neigh = np.zeros((len(cfg.neighbours), cfg.Np + 1, mdl.nz))
         active = np.zeros(len(cfg.neighbours))

@@ -84,38 +84,6 @@ class VehicleModel:
         return ca.Function("jacobians", [x, u], [ca.jacobian(fx, x), ca.jacobian(fx, u)])
 
 
-
-class Evaluator:
-    """A CasADi Function evaluated through its buffer API, into arrays bound once: a call through
-    CasADi's Python wrapper converts every argument and result (about 0.1 ms for a vehicle's fleet
-    output, under load), this costs about a microsecond, and the numbers are the same (the same
-    evaluation). Not for sharing across threads: its arrays are its state."""
-
-    def __init__(self, f: ca.Function):
-        if not all(f.sparsity_in(k).is_dense() for k in range(f.n_in())):
-            raise ValueError(f"Evaluator: {f.name()} has a sparse input; dense vectors only")
-        if not all(f.sparsity_out(k).is_dense() for k in range(f.n_out())):  # a structural zero: densified
-            mx = f.mx_in()
-            f = ca.Function(f.name(), mx, [ca.densify(o) for o in f.call(mx)])
-        self.args = [np.zeros(f.nnz_in(k)) for k in range(f.n_in())]
-        self.res = [np.zeros(f.nnz_out(k)) for k in range(f.n_out())]
-        self._buf, self._eval = f.buffer()  # the buffer must live as long as its trigger
-        for k, a in enumerate(self.args):
-            self._buf.set_arg(k, memoryview(a))
-        for k, r in enumerate(self.res):
-            self._buf.set_res(k, memoryview(r))
-
-    def run(self) -> None:
-        """Evaluate on what ``args`` hold now, into ``res``."""
-        self._eval()
-
-    def __call__(self, *args) -> np.ndarray:
-        """The first result (a copy) at ``args``, each flattened column-major as CasADi stores it."""
-        for a, v in zip(self.args, args, strict=True):
-            a[:] = np.ravel(v, order="F")
-        self._eval()
-        return self.res[0].copy()
-
 def safe_input(u_lower: np.ndarray, u_upper: np.ndarray) -> np.ndarray:
     """The zero input projected into U: the safe stop (the AUV cuts thrust; decisions D12)."""
     return np.clip(np.zeros(np.size(u_lower)), u_lower, u_upper)

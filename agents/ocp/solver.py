@@ -15,10 +15,11 @@ from enum import StrEnum
 import casadi as ca
 import numpy as np
 
+from agents.buffered import Buffered
 from agents.ocp.codegen import Codegen
 from agents.ocp.nlp import transcribe
 from agents.ocp.problem import OcpProblem, StepParams
-from agents.ocp.sqp import Buffered, DenseSqp, SqpOptions
+from agents.ocp.sqp import DenseSqp, SqpOptions
 
 # Constraint residual accepted as feasible after a solve: well above the
 # solvers' own primal tolerance (1e-6), far below any physical margin.

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from agents.buffered import Buffered
 from agents.ocp.codegen import Codegen, default_mode, load, submit
 from agents.ocp.codegen import key as codegen_key
 from agents.ocp.convexify import convexified, working_gradients
@@ -80,30 +81,6 @@ def _finite(*values) -> bool:
     """An overflow in the functions (e.g. a potential far outside its range) is a failed solve, which
     the controller falls back from, never an exception that ends the agent."""
     return all(np.isfinite(v).all() for v in values)
-
-
-class Buffered:
-    """A CasADi Function evaluated into preallocated numpy arrays (its buffer API):
-    no DM conversion per call, which cost about as much as the evaluation."""
-
-    def __init__(self, f: ca.Function):
-        self.function = f
-        self._buf, self._trigger = f.buffer()
-        self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self._outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        self._shapes = [f.size_out(i) for i in range(f.n_out())]
-        for i, a in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, o in enumerate(self._outs):
-            self._buf.set_res(i, memoryview(o))
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        """The outputs at ``args``; inputs after those given keep the values they had (zeros at first)."""
-        for dst, src in zip(self._args[: len(args)], args, strict=True):
-            dst[:] = np.ravel(src)
-        self._trigger()
-        # column-major (CasADi) to numpy shapes; copies, so callers may keep them
-        return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes, strict=True)]
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from agents.models.base import Evaluator, safe_input
+from agents.buffered import Buffered
+from agents.models.base import safe_input
 from supervisor.runtime.config import PlantSpec
 
 
@@ -24,7 +25,7 @@ class _Group:
 
     def __init__(self, f, ids: list[int]):
         self.ids, self.n = ids, f.size1_in(0)
-        self._f = Evaluator(f.map(len(ids)))
+        self._f = Buffered(f.map(len(ids)))
 
     def step(self, x: dict[int, np.ndarray], u: dict[int, np.ndarray]) -> None:
         (xs, us), (out,) = self._f.args, self._f.res

@@ -6,9 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from agents.buffered import Buffered
 from agents.ocp import convexify
 from agents.ocp import sqp as sqp_module
-from agents.ocp.sqp import Buffered, DenseSqp
+from agents.ocp.sqp import DenseSqp
 
 
 def _counting(sqp: DenseSqp) -> list[str]:
