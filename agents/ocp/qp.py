@@ -69,6 +69,8 @@ class DenseQp:
         if not warm:
             self._model = daqp.Model()
             self._model.settings = {"primal_tol": PRIMAL_TOL, **({} if eps_prox is None else {"eps_prox": eps_prox})}
-            self._model.setup(self._H, self._q, self._A, self._upper, self._lower)
+            flag, _ = self._model.setup(self._H, self._q, self._A, self._upper, self._lower)
+            if flag < 0:  # a model whose setup failed raises on solve: a failed QP instead
+                return None, flag, {}
         d, _, flag, info = self._model.solve()
         return d, flag, info

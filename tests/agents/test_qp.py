@@ -45,6 +45,15 @@ def test_an_infeasible_qp_says_so_and_the_next_one_starts_afresh(warm):
     np.testing.assert_allclose(d, [-1 / 3, 4 / 3], atol=1e-12)
 
 
+def test_a_qp_whose_setup_fails_is_a_failed_qp_not_an_exception():
+    """DAQP refuses a Hessian that is not positive definite at its setup; its model then raises on solve."""
+    qp = DenseQp(2, 1)
+    assert qp.solve(-H, Q, A, np.array([-1.0]), np.array([1.0]), *FREE) is None
+    assert "DAQP exit flag -" in qp.status
+    d, _, _ = qp.solve(H, Q, A, np.array([-np.inf]), np.array([1.0]), *FREE)
+    np.testing.assert_allclose(d, [-1 / 3, 4 / 3], atol=1e-12)
+
+
 def test_a_qp_without_rows_is_a_box_projection():
     qp = DenseQp(2, 0)
     for upper in (np.array([0.5, 3.0]), np.array([3.0, 1.5])):  # the second from the first's working set
