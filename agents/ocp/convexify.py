@@ -22,10 +22,16 @@ EIG_FLOOR = 1e-8
 AUGMENT_RHO = (1.0, 100.0)
 
 
-def working_gradients(w, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
+def working_gradients(w, gf, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
     """The gradients, over the first k (curved) variables, of the constraints taken as active at w: the
-    bounds w sits on or whose multiplier is nonzero, the rows with a nonzero multiplier."""
-    on = (w[:k] <= lbx[:k]) | (w[:k] >= ubx[:k]) | (lam_x[:k] != 0)
+    bounds w sits on and the Lagrangian's slope presses it against, the bounds with a nonzero
+    multiplier, the rows with a nonzero multiplier.
+
+    A bound the slope points away from is left out: the shifted warm start of a bang-bang plan sits on
+    bounds its optimum leaves, and rho a'a along them gave the first step a wrong reduced Hessian and
+    the solve a second iteration (decisions D-Q1)."""
+    slope = gf[:k] + jg[:, :k].T @ lam_g
+    on = ((w[:k] <= lbx[:k]) & (slope > 0)) | ((w[:k] >= ubx[:k]) & (slope < 0)) | (lam_x[:k] != 0)
     rows = jg[lam_g != 0, :k]
     # unit rows: rho a'a then adds at most rho per row to the scale (a row's gradient of norm 85 made
     # a QP Hessian of condition 7e13 that DAQP could not solve, decisions D79)

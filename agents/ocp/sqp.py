@@ -190,7 +190,7 @@ class DenseSqp:
             qp = self._qp(stale, gf, g, jg, w, *bounds) if near else None
             if qp is not None and -self._slope(gf, qp[0], qp[1], nu, l1)[1] <= NOISE * max(1.0, abs(f)):
                 return SqpResult(w, qp[1], qp[2], True, "converged (no resolvable decrease)", it)
-            a = working_gradients(w, jg, lam_g, lam_x, lbx, ubx, self._n_curved)
+            a = working_gradients(w, gf, jg, lam_g, lam_x, lbx, ubx, self._n_curved)
             hc = convexified(*self._hess(w, p, lam_g), a, self.nw)
             if hc is None:
                 return SqpResult(w, lam_g, lam_x, False, "non-finite Hessian", it)
