@@ -67,3 +67,23 @@ def test_the_working_bound_keeps_the_reduced_hessian_and_newtons_convergence(mon
     np.testing.assert_allclose(kept.w, [1.0, w1], atol=1e-6)  # stationarity 1e-6 of |grad f| = 10, curvature 24
     np.testing.assert_allclose(reflected.w, [1.0, w1], atol=1e-5)
     assert kept.iterations < reflected.iterations
+
+
+def test_a_bound_the_slope_points_away_from_is_not_working():
+    """f = (w0 - 0.5)^2 + (w1 - 0.25)^2 on [0, 1]^2 from (0, 1), a corner whose bounds the gradient
+    points away from, as a shifted bang-bang warm start's (decisions D-Q1): rho a'a along them would
+    halve the first step; without it the QP's step is Newton's, exact for a quadratic."""
+    w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
+    f = (w[0] - 0.5) ** 2 + (w[1] - 0.25) ** 2
+    res = DenseSqp(w, p, f, ca.SX(0, 1)).solve(np.array([0.0, 1.0]), np.zeros(0), np.zeros(2), np.ones(2),
+                                               np.zeros(0), np.zeros(0))
+    assert res.success and res.iterations == 1
+    np.testing.assert_allclose(res.w, [0.5, 0.25], atol=1e-12)
+
+
+def test_the_working_bounds_are_those_the_slope_presses_against_or_with_a_multiplier():
+    w, lbx, ubx = np.array([0.0, 0.0, 1.0, 1.0, 0.5]), np.zeros(5), np.ones(5)
+    gf = np.array([1.0, -1.0, -1.0, 1.0, 0.0])  # presses w0 down and w2 up; w1 and w3 leave their bounds
+    lam_x = np.array([0.0, 0.0, 0.0, 0.0, 2.0])  # w4 is working by its multiplier
+    a = convexify.working_gradients(w, gf, np.zeros((0, 5)), np.zeros(0), lam_x, lbx, ubx, 5)
+    np.testing.assert_array_equal(a, np.eye(5)[[0, 2, 4]])
