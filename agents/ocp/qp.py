@@ -46,11 +46,13 @@ class DenseQp:
         self._upper[:n], self._upper[n:], self._lower[:n], self._lower[n:] = ubx, uba, lbx, lba
         np.clip(self._upper, -INF, INF, out=self._upper)
         np.clip(self._lower, -INF, INF, out=self._lower)
-        warm = self._model is not None
+        warm, flag = self._model is not None, 0
         if warm:  # the working set of the last solve stays; DAQP rejects an update of an empty A
-            self._model.update(H=self._H, f=self._q, A=self._A if self._A.size else None, bupper=self._upper,
-                               blower=self._lower)
-        d, flag, info = self._solved(warm)
+            flag = self._model.update(H=self._H, f=self._q, A=self._A if self._A.size else None,
+                                      bupper=self._upper, blower=self._lower)
+        # after an update it refused (a Hessian it finds not positive definite) DAQP's solve answers
+        # NaN with exit flag 1: that QP failed
+        d, flag, info = self._solved(warm) if flag >= 0 else (None, flag, {})
         if flag < 0:  # once more, cold and proximal; the next QP starts from an empty working set
             d, flag, info = self._solved(False, PROXIMAL)
             self._model = None
@@ -70,7 +72,7 @@ class DenseQp:
             self._model = daqp.Model()
             self._model.settings = {"primal_tol": PRIMAL_TOL, **({} if eps_prox is None else {"eps_prox": eps_prox})}
             flag, _ = self._model.setup(self._H, self._q, self._A, self._upper, self._lower)
-            if flag < 0:  # a model whose setup failed raises on solve: a failed QP instead
+            if flag < 0:  # a model whose setup failed raises on solve
                 return None, flag, {}
         d, _, flag, info = self._model.solve()
         return d, flag, info

@@ -45,9 +45,14 @@ def test_an_infeasible_qp_says_so_and_the_next_one_starts_afresh(warm):
     np.testing.assert_allclose(d, [-1 / 3, 4 / 3], atol=1e-12)
 
 
-def test_a_qp_whose_setup_fails_is_a_failed_qp_not_an_exception():
-    """DAQP refuses a Hessian that is not positive definite at its setup; its model then raises on solve."""
+@pytest.mark.parametrize("warm", [False, True])
+def test_a_qp_whose_hessian_daqp_refuses_fails(warm):
+    """DAQP refuses a Hessian that is not positive definite: at a setup its model then raises on solve,
+    after an update its solve answers NaN with exit flag 1. Either is a failed QP, and the next starts
+    afresh."""
     qp = DenseQp(2, 1)
+    if warm:
+        qp.solve(H, Q, A, np.array([-np.inf]), np.array([1.0]), *FREE)
     assert qp.solve(-H, Q, A, np.array([-1.0]), np.array([1.0]), *FREE) is None
     assert "DAQP exit flag -" in qp.status
     d, _, _ = qp.solve(H, Q, A, np.array([-np.inf]), np.array([1.0]), *FREE)
