@@ -42,13 +42,15 @@ class DenseQp:
         """The step d and the multipliers of the rows and of the bounds (CasADi's signs: positive where an
         upper bound is active); None if the QP failed (``status`` says why)."""
         n = self.n
+        # DAQP factors H at an update, half of its cost: not again for the last QP's (D70's test, D-Q1)
+        same_h = self._model is not None and np.array_equal(self._H, H)
         self._H[:], self._q[:], self._A[:] = H, q, A
         self._upper[:n], self._upper[n:], self._lower[:n], self._lower[n:] = ubx, uba, lbx, lba
         np.clip(self._upper, -INF, INF, out=self._upper)
         np.clip(self._lower, -INF, INF, out=self._lower)
         warm, flag = self._model is not None, 0
         if warm:  # the working set of the last solve stays; DAQP rejects an update of an empty A
-            flag = self._model.update(H=self._H, f=self._q, A=self._A if self._A.size else None,
+            flag = self._model.update(H=None if same_h else self._H, f=self._q, A=self._A if self._A.size else None,
                                       bupper=self._upper, blower=self._lower)
         # after an update it refused (a Hessian it finds not positive definite) DAQP's solve answers
         # NaN with exit flag 1: that QP failed
