@@ -87,18 +87,19 @@ class Sealer:
     def __init__(self, key: bytes | None):
         self.key = None if key is None else check_key(key)
         self._seq = 0
-        self._keyed: dict[str, object] = {}  # per key expression this process publishes on (a few)
+        self._keyed: dict[str, object] = {}  # per key expression this process publishes on (a few); None unkeyed
 
     def seal(self, key_expr: str, message: bytes) -> bytes:
         seq = int(_now() * 1e6)
         if seq <= self._seq:
             seq = self._seq + 1
         self._seq = seq
-        keyed = self._keyed.get(key_expr)
+        try:  # a subscript, not .get(): no method call, and every key expression but the first is there
+            keyed = self._keyed[key_expr]
+        except KeyError:
+            keyed = self._keyed[key_expr] = None if self.key is None else _keyed(self.key, key_expr)
         if keyed is None:
-            if self.key is None:
-                return _pack(_UNTAGGED, seq) + message
-            keyed = self._keyed[key_expr] = _keyed(self.key, key_expr)
+            return _pack(_UNTAGGED, seq) + message
         frame = _pack(_TAGGED, seq) + message  # one update of it: fewer calls than a join
         h = keyed.copy()
         h.update(frame)
@@ -112,9 +113,10 @@ class Opener:
 
     def __init__(self, key: bytes | None, window_s: float = REPLAY_WINDOW_S):
         self.key = None if key is None else check_key(key)
-        self.window_us = int(window_s * 1e6)
-        self._last: dict[str, int] = {}
-        self._keyed: dict[str, object] = {}  # per key expression heard on; strangers' keys are never cached
+        self.window_s = float(window_s)
+        # per key expression a frame was accepted on: [its pre-keyed hash (None unkeyed), the last seq]; one
+        # lookup serves the tag and the replay check, and strangers' key expressions are never entered
+        self._heard: dict[str, list] = {}
 
     def open(self, key_expr: str, data: bytes) -> bytes:
         """The message inside ``data`` received on ``key_expr``; EnvelopeError if refused."""
@@ -122,27 +124,32 @@ class Opener:
             head, seq = _unpack(data)
         except struct.error:
             raise EnvelopeError(Refusal.malformed, f"envelope: truncated ({len(data)} bytes)") from None
+        heard = self._heard.get(key_expr)
+        keyed = None
         if head == _TAGGED:
             end = len(data) - TAG_BYTES
             if end < _HEADER_BYTES:
                 raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
             if self.key:
-                keyed = self._keyed.get(key_expr) or _keyed(self.key, key_expr)
+                keyed = _keyed(self.key, key_expr) if heard is None else heard[0]
                 h = keyed.copy()
                 h.update(data[:end])
                 if not _same(data[end:], h.digest()):
                     raise EnvelopeError(Refusal.forged, "envelope: tag does not verify under the run key")
-                self._keyed[key_expr] = keyed  # authentic: a key expression of the run
         elif head != _UNTAGGED:
             raise EnvelopeError(Refusal.malformed, f"envelope: bad header {bytes(data[:4])!r}")
         elif self.key:
             raise EnvelopeError(Refusal.forged, "envelope: untagged frame where the run key is required")
         else:
             end = len(data)
-        if abs(seq - int(_now() * 1e6)) > self.window_us:
+        # in seconds as floats: no int() of the clock, and the rounding is under a microsecond until 2255
+        if abs(seq * 1e-6 - _now()) > self.window_s:
             raise EnvelopeError(Refusal.stale, f"envelope: stamp {seq / 1e6:.3f} s is outside the "
-                                               f"{self.window_us / 1e6:.0f} s window of this receiver's clock")
-        if seq <= self._last.get(key_expr, -1):
+                                               f"{self.window_s:.0f} s window of this receiver's clock")
+        if heard is None:
+            self._heard[key_expr] = [keyed, seq]  # authentic (if keyed): a key expression of the run
+        elif seq > heard[1]:
+            heard[1] = seq
+        else:
             raise EnvelopeError(Refusal.replayed, f"envelope: seq {seq} already seen on {key_expr[:80]}")
-        self._last[key_expr] = seq
         return data[_HEADER_BYTES:end]

@@ -61,6 +61,22 @@ def test_a_restarted_sender_is_heard_and_a_fresh_receiver_refuses_old_frames():
     assert refusal(fast, KEY_EXPR, frame) is Refusal.stale
 
 
+def test_a_refused_frame_moves_nothing():
+    """Neither a forgery nor an authentic but stale frame raises the replay bar or enters the receiver's
+    state: the genuine frame sealed before them is still accepted, and after it the key expression's
+    cached hash refuses forgeries as the first check did."""
+    genuine = Sealer(KEY).seal(KEY_EXPR, b"genuine")
+    opener = Opener(KEY)
+    assert refusal(opener, KEY_EXPR, Sealer(os.urandom(32)).seal(KEY_EXPR, b"forged, later")) is Refusal.forged
+    future = Sealer(KEY)
+    future._seq = (time.time_ns() // 1000) + int(2 * REPLAY_WINDOW_S * 1e6)
+    assert refusal(opener, KEY_EXPR, future.seal(KEY_EXPR, b"stale")) is Refusal.stale
+    assert opener.open(KEY_EXPR, genuine) == b"genuine"
+    assert refusal(opener, KEY_EXPR, Sealer(os.urandom(32)).seal(KEY_EXPR, b"forged again")) is Refusal.forged
+    assert refusal(opener, "dnmpc/run/control/2", Sealer(KEY).seal(KEY_EXPR, b"moved")) is Refusal.forged
+    assert refusal(opener, KEY_EXPR, genuine) is Refusal.replayed
+
+
 def test_an_unkeyed_receiver_reads_both_but_checks_order():
     opener = Opener(None)
     assert opener.open(KEY_EXPR, Sealer(KEY).seal(KEY_EXPR, b"tagged")) == b"tagged"
