@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import ClassVar
@@ -61,25 +62,18 @@ class Codec(ABC):
     def _decode(self, parts: list[np.ndarray], times: np.ndarray, n: int) -> Trajectory: ...
 
     def payload_size(self, np_: int, n: int) -> int:
-        return sum(np.dtype(dt).itemsize * count for dt, count in self.layout(np_, n))
+        return _runs(type(self), self.param, np_, n)[1]
 
     def check_payload(self, payload: bytes, np_: int, n: int) -> list[np.ndarray]:
         """Split ``payload`` into its segments; reject a wrong size or non-finite numbers."""
-        layout = self.layout(np_, n)
-        runs: list[tuple[str, list[int]]] = []  # consecutive segments of one dtype: read and checked as one
-        for dt, count in layout:
-            if runs and runs[-1][0] == dt:
-                runs[-1][1].append(count)
-            else:
-                runs.append((dt, [count]))
-        expected = sum(np.dtype(dt).itemsize * sum(counts) for dt, counts in runs)
+        runs, expected = _runs(type(self), self.param, np_, n)
         if len(payload) != expected:
             raise CodecError(
                 f"{self.spec}: payload has {len(payload)} bytes, expected {expected} for np={np_}, n={n}"
             )
         parts, offset = [], 0
-        for dt, counts in runs:
-            run = np.frombuffer(payload, dtype=dt, count=sum(counts), offset=offset)
+        for dt, total, counts in runs:
+            run = np.frombuffer(payload, dtype=dt, count=total, offset=offset)
             offset += run.nbytes
             run = run.astype(np.float64)  # an inf or NaN stays one
             if not np.isfinite(run).all():
@@ -106,6 +100,21 @@ class Codec(ABC):
                     raise CodecError(f"{self.spec}: value out of range of {np.dtype(dt).name}")
                 out.append(a.tobytes())
         return b"".join(out)
+
+
+@functools.lru_cache(maxsize=64)  # bounded: (np, n) come from received packets; a run has a few
+def _runs(codec: type[Codec], param: int, np_: int, n: int) -> tuple[tuple, int]:
+    """A layout's runs of consecutive segments of one dtype, each read and checked as one array:
+    (dtype, numbers, the segments' counts) per run, and the payload's size in bytes. Worked out once
+    per codec and plan shape, not at every decode."""
+    runs: list[tuple[np.dtype, list[int]]] = []
+    for dt, count in codec(param).layout(np_, n):
+        if runs and runs[-1][0] == np.dtype(dt):
+            runs[-1][1].append(count)
+        else:
+            runs.append((np.dtype(dt), [count]))
+    return (tuple((dt, sum(counts), tuple(counts)) for dt, counts in runs),
+            sum(dt.itemsize * sum(counts) for dt, counts in runs))
 
 
 def check_input(times, states) -> tuple[np.ndarray, np.ndarray]:

@@ -50,9 +50,9 @@ def _features(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def output_layer(s, xn, a, b) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares output layer for fixed hidden weights: returns W (n, H), c (n)."""
-    phi = np.hstack([_features(s, a, b), np.ones((s.size, 1))])
-    g = phi.T @ phi + RIDGE * np.eye(phi.shape[1])
-    sol = np.linalg.solve(g, phi.T @ xn)
+    phi = np.ones((s.size, a.size + 1))
+    phi[:, :-1] = _features(s, a, b)
+    sol = _SOLVE(phi.T @ phi + _ridge(a.size + 1), phi.T @ xn, signature="dd->d")  # np.linalg.solve's own
     return sol[:-1].T, sol[-1]
 
 

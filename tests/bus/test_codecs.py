@@ -216,3 +216,20 @@ def test_lm_solves_are_numpys_and_a_start_that_is_not_finite_comes_back_unchange
         warnings.simplefilter("error")
         a1, b1 = train_hidden_lm(s, xn, a0, b0, iterations=2)
     assert np.array_equal(a1, a0) and np.array_equal(b1, b0)
+
+
+def test_a_payload_is_checked_against_its_own_layout_whatever_was_checked_before():
+    """A layout's runs are worked out once per (codec, parameter, np, n): a payload accepted for its
+    own plan shape and parameter is still refused under another, and sizes follow the closed forms."""
+    t = np.linspace(0.0, 2.0, 11)
+    x = np.stack([t, t**2], axis=1)
+    f16, nn4, nn5 = codec_from_spec("f16"), codec_from_spec("nnlm:4"), codec_from_spec("nnlm:5")
+    p16, p4 = f16.encode(t, x), nn4.encode(t, x)
+    for _ in range(2):
+        assert [p.size for p in f16.check_payload(p16, 11, 2)] == [2, 10 * 2]
+        assert [p.size for p in nn4.check_payload(p4, 11, 2)] == [4, 4, 2 * 4, 2]
+        for codec, payload, np_, n in ((f16, p16, 10, 2), (f16, p16, 11, 3), (nn5, p4, 11, 2), (nn4, p4, 11, 3)):
+            with pytest.raises(CodecError, match="expected"):
+                codec.check_payload(payload, np_, n)
+    assert f16.payload_size(10, 2) == 8 * 2 + 2 * 9 * 2
+    assert nn5.payload_size(11, 3) == 4 * (5 * (3 + 2) + 3)  # q = H (n + 2) + n float32 [5.19]
