@@ -170,7 +170,9 @@ class Agent:
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
-            g[:, :2] += np.array([self.slots_at(tk)[cfg.id] for tk in times])
+            first = self.slots_at(times[0])  # one formation over the horizon but at a reconfiguration: its slot
+            g[:, :2] += first[cfg.id] if self.slots_at(times[-1]) is first else \
+                np.array([self.slots_at(tk)[cfg.id] for tk in times])
             if cfg.approach is not None and np.linalg.norm(g[0, :2] - z0[:2]) > cfg.approach:
                 g = slot_approach(g, z0[:2], times - t, cfg.cruise_speed, cfg.model.coast_rate or 1.0)
         else:  # nothing heard from the leader yet: keep going as we are

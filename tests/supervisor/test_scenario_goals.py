@@ -77,6 +77,23 @@ def test_reconfigured_slots_move_the_goal_and_the_alignment_at_t():
     assert np.all(fe[1] < 1e-9) and np.all(fe[0] > 10.0)  # in the new formation: wrong at 10 s, right at 25 s
 
 
+def test_a_follower_goal_takes_each_rows_slot_across_a_reconfiguration():
+    """The leader's plan shifted by the slot in force at each of the horizon's times: one slot for
+    every row within one formation, the old slot before 20 s and the new one from 20 s on across it."""
+    from agents.agent import _Known
+    from bus.codecs import Trajectory
+
+    sc = load_fleet("scenarios/reform.toml")
+    agent = Agent(agent_config(sc, 2, "tcp/127.0.0.1:1", "r"))
+    agent.leader_plan = _Known(Trajectory(lambda t: np.zeros((t.size, 6)), 0.0, 100.0, 6), 0.0)  # at rest at 0
+    before, after = agent.slots_at(19.9)[2], agent.slots_at(20.0)[2]
+    for t in (5.0, 19.05, 30.0):
+        times = t + 0.1 * np.arange(21)
+        z0 = np.array([*agent.slots_at(t)[2], 0.0, 0.0, 0.0, 0.0])  # on its slot: no approach manoeuvre
+        expected = [after if tk >= 20.0 - 1e-9 else before for tk in times]
+        np.testing.assert_array_equal(agent.goal(t, z0)[:, :2], expected)
+
+
 @pytest.mark.parametrize("kind,n", [("antipodal", 16), ("random", 8), ("random", 16)])
 def test_transition_scenarios_are_valid_and_spaced(kind, n):
     from benchmarks.transitions import R_MIN, scenario
