@@ -94,14 +94,16 @@ def run(scenario: str | Path | Scenario, *, seed: int | None = None, duration: f
 
 def sweep(scenario: str | Path | Scenario, params: dict[str, Sequence], *, seeds: int | Sequence[int] = 3,
           duration: float | None = None, out: str | Path | None = None, jobs: int | None = None,
-          scheduler: str | None = None) -> pd.DataFrame:
+          scheduler: str | None = None, figures: bool = True) -> pd.DataFrame:
     """`dnmpc sweep` from Python: every grid cell (params' values x seeds) a lockstep run, here or as
-    tasks of the Dask scheduler at ``scheduler`` (like `--scheduler`); the table."""
+    tasks of the Dask scheduler at ``scheduler`` (like `--scheduler`), with its figures or without (like
+    `--no-figures`); the table."""
     sc = _scenario(scenario, {})
     folder = Path(out) if out is not None else Path("runs") / f"sweep-{sc.name}"
     folder.mkdir(parents=True, exist_ok=True)
     source = sc.source if isinstance(scenario, str | Path) else str(sc.write(folder / "scenario.json"))
     grid = [sw.Param(k, tuple(v)) for k, v in params.items()]
     seed_list = list(range(1, seeds + 1)) if isinstance(seeds, int) else list(seeds)
-    rows = sw.sweep(source, grid, seed_list, folder, jobs or os.cpu_count() or 1, duration, scheduler=scheduler)
+    rows = sw.sweep(source, grid, seed_list, folder, jobs or os.cpu_count() or 1, duration, scheduler=scheduler,
+                   figures=figures)
     return pd.DataFrame(rows)

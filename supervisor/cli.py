@@ -189,6 +189,7 @@ def sweep_cmd(
     collect: str = typer.Option("", "--collect", help="A sweep directory: merge its cells into the table."),
     scheduler: str = typer.Option("", "--scheduler", help="A Dask scheduler's address (tcp://HOST:PORT): each "
                                   "cell a task on whichever worker takes it, results gathered here."),
+    figures: bool = RUN_OPTIONS["figures"],
 ) -> None:
     """Network-failure experiments: a grid of lockstep `dnmpc up` runs, a table and figures."""
     import os
@@ -216,7 +217,7 @@ def sweep_cmd(
         print(write_sweep_job(scenario, param, seeds, duration, folder), file=sys.stderr)
         return
     rows = sw.sweep(scenario, params, list(range(1, seeds + 1)), folder, jobs or os.cpu_count() or 1, duration, cell,
-                    scheduler or None)
+                    scheduler or None, figures)
     bad = [r for r in rows if r["status"] != "ok"]
     print(f"sweep {sc.name}: {len(rows)} cells, {len(bad)} not ok; {folder}/table.csv, {folder}/index.html",
           file=sys.stderr)

@@ -54,7 +54,7 @@ def browser():
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
     """tests/helpers.py SWEEP through the Python API, both cells at once: each `dnmpc up` in its own
-    process. Its directory and table."""
+    process, without the figures no test reads (about 2 s of CPU a cell). Its directory and table."""
     import dnmpc
     from supervisor.experiments.sweep import parse_param
     from tests.helpers import SWEEP
@@ -62,7 +62,8 @@ def triangle_sweep(tmp_path_factory):
     scenario, param, seeds, duration = SWEEP
     p = parse_param(param)
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2)
+    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2,
+                            figures=False)
 
 
 @pytest.fixture(scope="session")

@@ -26,12 +26,12 @@ CONNECT_TIMEOUT_S = 20.0
 WORKER_FILE = "worker.txt"  # in a cell's directory: the address of the worker that ran it
 
 
-def run_on_worker(doc: dict, cell: Cell, duration: float | None, source: str) -> bytes:
+def run_on_worker(doc: dict, cell: Cell, duration: float | None, source: str, figures: bool) -> bytes:
     """On a worker: the cell's run in a temporary directory, returned as a tar.gz of its directory."""
     from distributed import get_worker
 
     with tempfile.TemporaryDirectory(prefix="dnmpc-cell-") as tmp:
-        run_cell(doc, cell, Path(tmp), duration, source)
+        run_cell(doc, cell, Path(tmp), duration, source, figures)
         folder = Path(tmp) / cell.name
         (folder / WORKER_FILE).write_text(get_worker().address + "\n")
         buf = io.BytesIO()
@@ -49,7 +49,7 @@ def _unpack(archive: bytes, out: Path, cell: Cell) -> None:
 
 
 def run_on_cluster(address: str, doc: dict, todo: list[Cell], out: Path, duration: float | None,
-                   source: str) -> Iterator[dict]:
+                   source: str, figures: bool) -> Iterator[dict]:
     """Each cell of ``todo`` without a summary under ``out`` as a task on the scheduler at ``address``;
     yields every cell's row (finished ones first) as its directory lands under ``out``."""
     from distributed import Client, as_completed
@@ -68,8 +68,8 @@ def run_on_cluster(address: str, doc: dict, todo: list[Cell], out: Path, duratio
         raise SweepError(f"--scheduler {address}: {exc}") from exc
     with client:
         # a key of its own per task: two sweeps on one scheduler never share a cell's result
-        futures = {client.submit(run_on_worker, doc, c, duration, source, key=f"dnmpc-{c.name}-{uuid.uuid4().hex}"): c
-                   for c in pending}
+        futures = {client.submit(run_on_worker, doc, c, duration, source, figures,
+                                 key=f"dnmpc-{c.name}-{uuid.uuid4().hex}"): c for c in pending}
         for future in as_completed(futures):
             cell = futures[future]
             try:

@@ -152,8 +152,9 @@ def write_grid(out: Path, source: str, params: list[Param], seeds: list[int], du
     os.replace(tmp, path)
 
 
-def run_cell(doc: dict, cell: Cell, out: Path, duration: float | None, source: str) -> dict:
-    """One `dnmpc up` in lockstep for the cell (skipped when its summary exists); its row."""
+def run_cell(doc: dict, cell: Cell, out: Path, duration: float | None, source: str, figures: bool) -> dict:
+    """One `dnmpc up` in lockstep for the cell (skipped when its summary exists), with its figures or
+    without (`dnmpc report` draws them later); its row."""
     folder = out / cell.name
     run_dir = folder / "run"
     if not (run_dir / "summary.json").exists():
@@ -164,7 +165,8 @@ def run_cell(doc: dict, cell: Cell, out: Path, duration: float | None, source: s
                                                       "seed": cell.seed}) + "\n")
         cmd = [sys.executable, "-m", "supervisor.cli", "up", str(scen), "--clock", "lockstep",
                "--seed", str(cell.seed), "--out", str(run_dir)] + (
-                   ["--duration", str(duration)] if duration is not None else [])
+                   ["--duration", str(duration)] if duration is not None else []) + (
+                   [] if figures else ["--no-figures"])
         with open(folder / "log.txt", "w") as log:
             rc = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
         (folder / "exit_code").write_text(f"{rc}\n")
@@ -216,9 +218,11 @@ class _Progress:
 
 
 def sweep(source: str, params: list[Param], seeds: list[int], out: Path, jobs: int,
-          duration: float | None = None, only: int | None = None, scheduler: str | None = None) -> list[dict]:
+          duration: float | None = None, only: int | None = None, scheduler: str | None = None,
+          figures: bool = True) -> list[dict]:
     """Run (or resume) the grid, or only cell ``only``, here (``jobs`` at once) or as tasks of the Dask
-    scheduler at ``scheduler`` (dask_cells.py); then the table and figures of what is there."""
+    scheduler at ``scheduler`` (dask_cells.py), each cell's run with its figures or without; then the
+    table and figures of what is there."""
     doc = scenario_document(source)
     grid = cells(params, seeds)
     for c in grid:  # every cell validated before any runs
@@ -232,11 +236,11 @@ def sweep(source: str, params: list[Param], seeds: list[int], out: Path, jobs: i
         if scheduler:
             from supervisor.experiments.dask_cells import run_on_cluster
 
-            for r in run_on_cluster(scheduler, doc, todo, out, duration, source):
+            for r in run_on_cluster(scheduler, doc, todo, out, duration, source, figures):
                 progress.advance(r)
         else:
             with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-                for r in pool.map(lambda c: run_cell(doc, c, out, duration, source), todo):
+                for r in pool.map(lambda c: run_cell(doc, c, out, duration, source, figures), todo):
                     progress.advance(r)
     finally:
         progress.stop()

@@ -68,7 +68,7 @@ class ClockMode(StrEnum):
     wall = "wall"
 
 
-# The options of a fleet run, `dnmpc up` and `dnmpc cluster up` alike.
+# The options of a fleet run, `dnmpc up` and `dnmpc cluster up` alike (`dnmpc sweep` takes figures for its cells).
 RUN_OPTIONS = {
     "clock": typer.Option(ClockMode.lockstep, "--clock", help="lockstep or wall."),
     "rtf": typer.Option(1.0, "--rtf", min=0.01, callback=finite, help="wall: simulated seconds per wall second."),

@@ -84,6 +84,7 @@ def test_short_sweep_resumes_and_collects(triangle_sweep, monkeypatch):
         assert r["min_separation"] == summary["min_separation"] and r["packets.sent"] == summary["packets"]["sent"]
         ran = json.loads((out / f"cell-{r['cell']:04d}" / "scenario.json").read_text())
         assert ran["network"]["delay"]["high"] == value
+        assert not (out / f"cell-{r['cell']:04d}" / "run" / "index.html").exists()  # figures=False reached the cell
     assert by[0.6]["packets.lost_threshold"] == 0 and by[0.6]["delay_s.max"] <= 0.6
     # U(0.1, 4): a packet is lost when its delay exceeds 1.67, with probability (4 - 1.67) / 3.9 = 0.60
     lost = by[4.0]["packets.lost_threshold"] / (by[4.0]["packets.lost_threshold"] + by[4.0]["packets.delivered"])

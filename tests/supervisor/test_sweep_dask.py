@@ -72,7 +72,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     # cell 0 as the local sweep left it: the cluster runs cell 1 alone (its delays U(0.1, 4.0), not the
     # shipped scenario's: the parameter reached the worker) and resumes cell 0 (one fleet run fewer)
     shutil.copytree(local / "cell-0000", out / "cell-0000")
-    there = sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address)
+    there = sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address, figures=False)
     assert [r["status"] for r in there] == ["ok", "ok"]
     # lockstep: the same seed gives the same run wherever it runs
     assert pd.DataFrame(there).drop(columns="wall_time_s").equals(here.drop(columns="wall_time_s"))
@@ -82,6 +82,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     assert (cell / WORKER_FILE).read_text().strip() in workers  # it ran in a worker process
     summary = json.loads((cell / "run" / "summary.json").read_text())  # it landed as a local cell does
     assert summary["complete"] is True and (cell / "log.txt").stat().st_size > 0
+    assert not (cell / "run" / "index.html").exists()  # --no-figures reached the worker's run too
     assert (cell / "exit_code").read_text().strip() == "0"
     assert (out / "table.csv").read_text().count("\n") == 3
     # resumed, nothing runs again: no task reaches the cluster
