@@ -3,7 +3,8 @@ to the run's endpoint without the run's key and, until the run falls silent, sen
 tester sent: forged controls (full thrust), measurements (wrong sizes, stop = true), plans and
 deliveries, controls of unknown agents and of the wrong size, messages on malformed keys, liveliness
 tokens with bad ids and on a real agent's id, garbage and oversized frames, and replays of every frame
-it overhears, on its own key and on another agent's. It prints what it sent, as JSON, and exits 0.
+it overhears, on its own key and on another agent's. It stops at SIGTERM (tests/crossing.py sends it
+once the run has ended) or when the run falls silent, prints what it sent, as JSON, and exits 0.
 
     python tests/attacker.py ENDPOINT
 """
@@ -13,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import struct
 import sys
 import time
@@ -83,6 +85,8 @@ def main(endpoint: str) -> int:
     overheard: list[tuple[str, bytes]] = []
     mine: set[bytes] = set()  # digests of what we sent: our own puts come back to our subscriber
     heard = {"last": 0.0, "run": None}
+    stop: list[int] = []  # the signal that asked it to stop
+    signal.signal(signal.SIGTERM, lambda signum, _: stop.append(signum))
 
     def on_sample(sample) -> None:
         key, data = str(sample.key_expr), sample.payload.to_bytes()
@@ -100,7 +104,7 @@ def main(endpoint: str) -> int:
 
         sub = s.declare_subscriber("dnmpc/**", on_sample)
         start = time.monotonic()
-        while heard["run"] is None and time.monotonic() - start < MAX_S:
+        while heard["run"] is None and not stop and time.monotonic() - start < MAX_S:
             time.sleep(0.01)
         if heard["run"] is None:
             print(json.dumps({"error": "no run heard"}))
@@ -111,7 +115,7 @@ def main(endpoint: str) -> int:
         sent["alive"] += 4
         replayed = 0
         k = 0
-        while time.monotonic() - heard["last"] < QUIET_S and time.monotonic() - start < MAX_S:
+        while not stop and time.monotonic() - heard["last"] < QUIET_S and time.monotonic() - start < MAX_S:
             forge(put)
             if k == 10:
                 put("garbage", "plan/2", os.urandom(5 << 20))  # 5 MB

@@ -55,10 +55,17 @@ def run_crossing(tmp: Path) -> Crossing:
     assert endpoint, "".join(lines)
     pump = threading.Thread(target=lambda: lines.extend(run.stderr), daemon=True)
     pump.start()
-    attacker = subprocess.run([sys.executable, str(ATTACKER), endpoint], capture_output=True, text=True,
-                              timeout=RUN_TIMEOUT_S)
-    code = run.wait(timeout=RUN_TIMEOUT_S)
+    attacker = subprocess.Popen([sys.executable, str(ATTACKER), endpoint], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        code = run.wait(timeout=RUN_TIMEOUT_S)
+        attacker.terminate()  # the run is over: rather than the attacker's own 3 s of silence
+        report, err = attacker.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        for p in (run, attacker):
+            if p.poll() is None:
+                p.kill()
     run.stdout.read()
     pump.join(timeout=10)
-    last = attacker.stdout.strip().splitlines()[-1:] or ["{}"]
-    return Crossing(clean, attacked, "".join(lines), code, attacker.returncode, attacker.stderr, json.loads(last[0]))
+    last = report.strip().splitlines()[-1:] or ["{}"]
+    return Crossing(clean, attacked, "".join(lines), code, attacker.returncode, err, json.loads(last[0]))
