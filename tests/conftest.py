@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -69,12 +70,15 @@ def triangle_sweep(tmp_path_factory):
 @pytest.fixture(scope="session")
 def triangle_run(tmp_path_factory):
     """The triangle's first 3 s (nnlm:8, seed 1) through the Python API: the supervisor and three agent
-    processes."""
+    processes. Its ``launch_s``: the wall seconds the call took, which bound its agents' ages."""
     import dnmpc
 
     out = tmp_path_factory.mktemp("api") / "triangle"
-    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
-                     progress=False)
+    start = time.monotonic()
+    run = dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
+                    progress=False)
+    run.launch_s = time.monotonic() - start
+    return run
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -71,17 +70,19 @@ def up_triangle(out, duration: float, **env: str) -> tuple[subprocess.CompletedP
     return r, s, {p["id"]: p for p in s["processes"] if p["role"] == "agent"}
 
 
-def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(tmp_path):
-    start = time.monotonic()
-    r, s, agents = up_triangle(tmp_path / "forked", 1)
-    said = {int(i): int(p) for i, p in re.findall(r"\[agent (\d)\] agent \d ready \(pid (\d+)\)", r.stderr)}
+def test_dnmpc_up_forks_agents_that_skip_the_imports_and_are_listed(triangle_run, tmp_path):
+    # the forked agents: the session's triangle run (tests/conftest.py), the launcher's as `dnmpc up`'s
+    s = triangle_run.summary
+    agents = {p["id"]: p for p in s["processes"] if p["role"] == "agent"}
+    log = (triangle_run.dir / "log.txt").read_text()
+    said = {int(i): int(p) for i, p in re.findall(r"\[agent (\d)\] agent \d ready \(pid (\d+)\)", log)}
     assert {i: p["pid"] for i, p in agents.items()} == said and len(set(said.values())) == 3
     assert all(p["exit_code"] == 0 for p in agents.values()) and s["complete"] is True
-    assert all(0 < p["first_solve_s"] < time.monotonic() - start for p in agents.values())
-    assert "agents start by exec" not in r.stderr
+    assert all(0 < p["first_solve_s"] < triangle_run.launch_s for p in agents.values())
     # The same agents started by exec (a BLAS pool makes the server refuse, the launcher's fallback)
     # spend their imports before the first solve as well; forked ones do not. The solver's build and
-    # first solve are the same in both, so the difference is the imports, of which half must show.
+    # first solve are the same in both, so the difference is the imports, of which half must show
+    # (and would not, had the session's run started its agents by exec).
     r, _, execd = up_triangle(tmp_path / "exec", 0.2, OPENBLAS_NUM_THREADS="2")
     assert "agents start by exec" in r.stderr
     imports = import_cpu_s()
