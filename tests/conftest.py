@@ -24,13 +24,14 @@ os.environ.setdefault("DNMPC_CODEGEN", "off")
 @pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks added here
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """A test of the session's fleets joins their xdist group (each fleet runs once, on one worker)
-    and is an integration test. Integration tests go first: the long runs start early and the short
-    tests fill in behind them, rather than one long run ending the lane alone."""
+    and is an integration test. Integration tests go first, then the long ones: the long runs start
+    early and the short tests fill in behind them, rather than one long run ending the lane alone."""
     for item in items:
         for group in {FLEETS[f] for f in getattr(item, "fixturenames", ()) if f in FLEETS}:
             item.add_marker(pytest.mark.xdist_group(group))
             item.add_marker(pytest.mark.integration)
-    items.sort(key=lambda item: item.get_closest_marker("integration") is None)
+    items.sort(key=lambda item: (item.get_closest_marker("integration") is None,
+                                 item.get_closest_marker("long") is None))
 
 
 @pytest.fixture

@@ -25,6 +25,7 @@ def test_bad_arguments_give_one_line(args):
     assert r.stdout == ""
 
 
+@pytest.mark.long
 def test_bench_codecs_json_is_one_object():
     # its own process: what C++ code (IPOPT, CasADi plugins) writes to file descriptor 1 must not reach stdout either
     r = dnmpc("bench", "codecs", "--plans", "3", "--json")

@@ -171,6 +171,7 @@ def design_json(capsys, *args: str) -> dict:
     return json.loads(r.out)  # the whole stdout is one JSON document
 
 
+@pytest.mark.long
 def test_design_cli_json(tmp_path):
     # its own process: what C++ code (IPOPT, CasADi plugins) writes to file descriptor 1 must not reach stdout either
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "design", SCENARIO, "--json", "--out", str(tmp_path)],

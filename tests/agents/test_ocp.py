@@ -120,6 +120,7 @@ def head_on(collision: CollisionSpec | None, steps=300):
     return np.linalg.norm(res.trajectory(0)[:, :2] - res.trajectory(1)[:, :2], axis=1), res
 
 
+@pytest.mark.long
 def test_head_on_potential_keeps_r_min():
     r_min = 5.0
     d_with, res = head_on(CollisionSpec(r_min=r_min))

@@ -110,6 +110,7 @@ def any_msgpack():
                         | st.dictionaries(st.text(max_size=4), kids, max_size=3), max_leaves=30)
 
 
+@pytest.mark.long
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kind=st.sampled_from(sorted(DECODERS)), body=any_msgpack())
 def test_any_msgpack_body_raises_message_error(kind, body):
