@@ -24,11 +24,10 @@ V5 = pytest.mark.xdist_group("v5")  # under xdist, one worker runs v5_run once f
 RUN_TIMEOUT_S = 300
 
 
-def up(scenario: str, out: Path, duration: float, figures: bool = False) -> subprocess.CompletedProcess:
-    """A run; its figures only where a test reads them (they cost 2 s of CPU a run)."""
+def up(scenario: str, out: Path, duration: float) -> subprocess.CompletedProcess:
+    """A run without its figures (2 s of CPU a run): `dnmpc report` draws v5's below."""
     return subprocess.run([sys.executable, "-m", "supervisor.cli", "up", scenario, "--duration", str(duration),
-                           "--out", str(out), "--figures" if figures else "--no-figures"], capture_output=True,
-                          text=True, timeout=RUN_TIMEOUT_S)
+                           "--out", str(out), "--no-figures"], capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +38,7 @@ def v5() -> Path:
 @pytest.fixture(scope="module")
 def v5_run(tmp_path_factory, v5):
     out = tmp_path_factory.mktemp("v5")
-    r = up(str(v5), out, 3.0, figures=True)
+    r = up(str(v5), out, 3.0)
     assert r.returncode == 0, r.stderr[-3000:]
     return out, json.loads((out / "summary.json").read_text()), read_events(out / "events.jsonl")
 
@@ -71,9 +70,6 @@ def test_report_has_the_small_gain_margins_the_summary_judges(v5_run):
     assert s["small_gain"]["min_margin"] == pytest.approx(min(every))
     assert s["small_gain"]["leader_holds"] == (min(lead) > 0)
     assert all(np.diff(v["t"]).min() > 0 for v in margins.values() if len(v["t"]) > 1)  # one per instant
-    for name in ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain"):
-        assert (out / f"{name}.svg").stat().st_size > 10_000, name
-    assert 'data-figure="small_gain"' in (out / "index.html").read_text()
 
 
 @V5
@@ -86,7 +82,7 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
                "compression": {"codec": "raw64", "ratio": None, "max_error": 0.5}, "faults": []}
     (copy / "summary.json").write_text(json.dumps(spoiled))
     (copy / "small_gain.json").unlink()
-    (copy / "small_gain.svg").unlink()
+    assert not (copy / "index.html").exists()  # the run drew no figures: the report draws them all
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "report", str(copy)], capture_output=True, text=True,
                        timeout=RUN_TIMEOUT_S)
     assert r.returncode == 0, r.stderr
@@ -94,7 +90,10 @@ def test_report_regenerates_the_summary_from_the_log_and_the_scenario_copy(v5_ru
     for key in ("formation_error", "small_gain", "faults"):
         assert again[key] == s[key], key
     assert again["compression"] == {**s["compression"], "max_error": 0.5}  # the supervisor's count is kept
-    assert again["packets"] == s["packets"] and (copy / "small_gain.svg").exists()
+    assert again["packets"] == s["packets"]
+    for name in ("trajectory", "states", "distances", "delays", "controls_costs", "small_gain"):
+        assert (copy / f"{name}.svg").stat().st_size > 10_000, name
+    assert 'data-figure="small_gain"' in (copy / "index.html").read_text()
 
 
 @V5
