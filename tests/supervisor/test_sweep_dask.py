@@ -1,5 +1,5 @@
-"""`dnmpc sweep --scheduler`: the cells as tasks of a real Dask cluster, a `dask scheduler` and two
-`dask worker` processes started here and stopped by their pids; the same table as the local sweep."""
+"""`dnmpc sweep --scheduler`: the cells as tasks of a real Dask cluster, a `dask scheduler` and a
+`dask worker` process started here and stopped by their pids; the same table as the local sweep."""
 
 from __future__ import annotations
 
@@ -30,7 +30,8 @@ def _free_port() -> int:
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A scheduler and two one-thread workers (no nanny: one OS process each); their address set."""
+    """A scheduler and a one-thread worker (no nanny: one OS process each; the test's one task needs no
+    second worker); the scheduler's address and the set of worker addresses."""
     from distributed import Client
 
     address = f"tcp://127.0.0.1:{_free_port()}"
@@ -38,15 +39,15 @@ def dask_cluster(tmp_path):
     logs.mkdir()
     commands = [[str(DASK), "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
                  "--no-dashboard", "--no-show"]]
-    commands += [[str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}",
-                  "--local-directory", str(tmp_path / f"w{k}")] for k in range(2)]
+    commands.append([str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", "w0",
+                     "--local-directory", str(tmp_path / "w0")])
     procs = []
     try:
         for k, cmd in enumerate(commands):
             with open(logs / f"{k}.log", "w") as log:
                 procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path))
         with Client(address, timeout=READY_S) as client:
-            client.wait_for_workers(2, timeout=READY_S)
+            client.wait_for_workers(1, timeout=READY_S)
             workers = set(client.scheduler_info()["workers"])
         yield address, workers
     finally:
