@@ -21,16 +21,18 @@ def design_cmd(
     """Offline robust design (Alg. 2-6) and the Algorithm 1 online run, with figures."""
     from pathlib import Path
 
-    from agents.design.pipeline import design, online
-    from supervisor.reports.design_figures import write_figures
-    from supervisor.reports.design_text import design_text
     from supervisor.scenario.files import load_any
-    from supervisor.scenario.resolve import design_inputs
     from supervisor.scenario.schema import FleetScenario
 
     sc = load_any(scenario)
     if isinstance(sc, FleetScenario):
         return design_fleet(sc, agent, as_json, out)
+    # a single system's design only: the LMIs' cvxpy is 1.3 s of CPU to import, which a fleet never uses
+    from agents.design.pipeline import design, online
+    from supervisor.reports.design_figures import write_figures
+    from supervisor.reports.design_text import design_text
+    from supervisor.scenario.resolve import design_inputs
+
     if agent not in (-1, 0):
         raise ExitError(f"--agent: {sc.name} is a single-system scenario; only agent 0 exists")
     inp = design_inputs(sc)
