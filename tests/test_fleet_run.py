@@ -138,8 +138,8 @@ def test_killing_an_agent_stops_the_run(tmp_path, triangle):
 @pytest.mark.alone  # beacon transit under test: a parallel worker's fleet beside it delays the beacons
 def test_wall_clock_mode_paces_simulated_time(tmp_path, triangle):
     r = subprocess.run([sys.executable, "-m", "supervisor.cli", "up", str(triangle), "--clock", "wall",
-                        "--rtf", "2", "--duration", "3", "--out", str(tmp_path / "run")], capture_output=True,
-                       text=True, timeout=RUN_TIMEOUT_S)
+                        "--rtf", "2", "--duration", "3", "--out", str(tmp_path / "run"), "--no-figures"],
+                       capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert s["clock"] == "wall"
