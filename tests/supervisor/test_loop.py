@@ -22,6 +22,7 @@ from supervisor.scenario.files import load_any, load_fleet
 from supervisor.scenario.fleet_config import agent_config, supervisor_config
 from tests.helpers import scenario_variant
 
+pytestmark = pytest.mark.long  # fleets in threads: seconds of CPU each, started early in the parallel lane
 RUN = "mem"
 
 
