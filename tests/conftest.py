@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -23,13 +24,14 @@ os.environ.setdefault("DNMPC_CODEGEN", "off")
 @pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the marks added here
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """A test of the session's fleets joins their xdist group (each fleet runs once, on one worker)
-    and is an integration test. Integration tests go first: the long runs start early and the short
-    tests fill in behind them, rather than one long run ending the lane alone."""
+    and is an integration test. Integration tests go first, then the long ones: the long runs start
+    early and the short tests fill in behind them, rather than one long run ending the lane alone."""
     for item in items:
         for group in {FLEETS[f] for f in getattr(item, "fixturenames", ()) if f in FLEETS}:
             item.add_marker(pytest.mark.xdist_group(group))
             item.add_marker(pytest.mark.integration)
-    items.sort(key=lambda item: item.get_closest_marker("integration") is None)
+    items.sort(key=lambda item: (item.get_closest_marker("integration") is None,
+                                 item.get_closest_marker("long") is None))
 
 
 @pytest.fixture
@@ -54,7 +56,7 @@ def browser():
 @pytest.fixture(scope="session")
 def triangle_sweep(tmp_path_factory):
     """tests/helpers.py SWEEP through the Python API, both cells at once: each `dnmpc up` in its own
-    process. Its directory and table."""
+    process, without the figures no test reads (about 2 s of CPU a cell). Its directory and table."""
     import dnmpc
     from supervisor.experiments.sweep import parse_param
     from tests.helpers import SWEEP
@@ -62,18 +64,22 @@ def triangle_sweep(tmp_path_factory):
     scenario, param, seeds, duration = SWEEP
     p = parse_param(param)
     out = tmp_path_factory.mktemp("sweep") / "sweep"
-    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2)
+    return out, dnmpc.sweep(scenario, {p.key: p.values}, seeds=seeds, duration=duration, out=out, jobs=2,
+                            figures=False)
 
 
 @pytest.fixture(scope="session")
 def triangle_run(tmp_path_factory):
     """The triangle's first 3 s (nnlm:8, seed 1) through the Python API: the supervisor and three agent
-    processes."""
+    processes. Its ``launch_s``: the wall seconds the call took, which bound its agents' ages."""
     import dnmpc
 
     out = tmp_path_factory.mktemp("api") / "triangle"
-    return dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
-                     progress=False)
+    start = time.monotonic()
+    run = dnmpc.run(dnmpc.Scenario.load("scenarios/triangle.toml").with_(duration=3.0), seed=1, out=out,
+                    progress=False)
+    run.launch_s = time.monotonic() - start
+    return run
 
 
 @pytest.fixture(scope="session")

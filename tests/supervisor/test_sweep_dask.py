@@ -1,5 +1,5 @@
-"""`dnmpc sweep --scheduler`: the cells as tasks of a real Dask cluster, a `dask scheduler` and two
-`dask worker` processes started here and stopped by their pids; the same table as the local sweep."""
+"""`dnmpc sweep --scheduler`: the cells as tasks of a real Dask cluster, a `dask scheduler` and a
+`dask worker` process started here and stopped by their pids; the same table as the local sweep."""
 
 from __future__ import annotations
 
@@ -30,7 +30,8 @@ def _free_port() -> int:
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A scheduler and two one-thread workers (no nanny: one OS process each); their address set."""
+    """A scheduler and a one-thread worker (no nanny: one OS process each; the test's one task needs no
+    second worker); the scheduler's address and the set of worker addresses."""
     from distributed import Client
 
     address = f"tcp://127.0.0.1:{_free_port()}"
@@ -38,15 +39,15 @@ def dask_cluster(tmp_path):
     logs.mkdir()
     commands = [[str(DASK), "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
                  "--no-dashboard", "--no-show"]]
-    commands += [[str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", f"w{k}",
-                  "--local-directory", str(tmp_path / f"w{k}")] for k in range(2)]
+    commands.append([str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard", "--name", "w0",
+                     "--local-directory", str(tmp_path / "w0")])
     procs = []
     try:
         for k, cmd in enumerate(commands):
             with open(logs / f"{k}.log", "w") as log:
                 procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path))
         with Client(address, timeout=READY_S) as client:
-            client.wait_for_workers(2, timeout=READY_S)
+            client.wait_for_workers(1, timeout=READY_S)
             workers = set(client.scheduler_info()["workers"])
         yield address, workers
     finally:
@@ -72,7 +73,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     # cell 0 as the local sweep left it: the cluster runs cell 1 alone (its delays U(0.1, 4.0), not the
     # shipped scenario's: the parameter reached the worker) and resumes cell 0 (one fleet run fewer)
     shutil.copytree(local / "cell-0000", out / "cell-0000")
-    there = sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address)
+    there = sweep(triangle, params, seeds, out, jobs=1, duration=duration, scheduler=address, figures=False)
     assert [r["status"] for r in there] == ["ok", "ok"]
     # lockstep: the same seed gives the same run wherever it runs
     assert pd.DataFrame(there).drop(columns="wall_time_s").equals(here.drop(columns="wall_time_s"))
@@ -82,6 +83,7 @@ def test_sweep_on_a_dask_cluster_gives_the_local_sweeps_table(tmp_path, monkeypa
     assert (cell / WORKER_FILE).read_text().strip() in workers  # it ran in a worker process
     summary = json.loads((cell / "run" / "summary.json").read_text())  # it landed as a local cell does
     assert summary["complete"] is True and (cell / "log.txt").stat().st_size > 0
+    assert not (cell / "run" / "index.html").exists()  # --no-figures reached the worker's run too
     assert (cell / "exit_code").read_text().strip() == "0"
     assert (out / "table.csv").read_text().count("\n") == 3
     # resumed, nothing runs again: no task reaches the cluster
