@@ -29,7 +29,7 @@ def working_gradients(w, gf, jg, lam_g, lam_x, lbx, ubx, k: int) -> np.ndarray:
 
     A bound the slope points away from is left out: the shifted warm start of a bang-bang plan sits on
     bounds its optimum leaves, and rho a'a along them gave the first step a wrong reduced Hessian and
-    the solve a second iteration (decisions D-Q1)."""
+    the solve a second iteration (decisions D86)."""
     slope = gf[:k] + jg[:, :k].T @ lam_g
     on = ((w[:k] <= lbx[:k]) & (slope > 0)) | ((w[:k] >= ubx[:k]) & (slope < 0)) | (lam_x[:k] != 0)
     rows = jg[lam_g != 0, :k]

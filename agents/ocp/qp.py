@@ -42,7 +42,7 @@ class DenseQp:
         """The step d and the multipliers of the rows and of the bounds (CasADi's signs: positive where an
         upper bound is active); None if the QP failed (``status`` says why)."""
         n = self.n
-        # DAQP factors H at an update, half of its cost: not again for the last QP's (D70's test, D-Q1)
+        # DAQP factors H at an update, half of its cost: not again for the last QP's (D70's test, D86)
         same_h = self._model is not None and np.array_equal(self._H, H)
         self._H[:], self._q[:], self._A[:] = H, q, A
         self._upper[:n], self._upper[n:], self._lower[:n], self._lower[n:] = ubx, uba, lbx, lba

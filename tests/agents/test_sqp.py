@@ -71,7 +71,7 @@ def test_the_working_bound_keeps_the_reduced_hessian_and_newtons_convergence(mon
 
 def test_a_bound_the_slope_points_away_from_is_not_working():
     """f = (w0 - 0.5)^2 + (w1 - 0.25)^2 on [0, 1]^2 from (0, 1), a corner whose bounds the gradient
-    points away from, as a shifted bang-bang warm start's (decisions D-Q1): rho a'a along them would
+    points away from, as a shifted bang-bang warm start's (decisions D86): rho a'a along them would
     halve the first step; without it the QP's step is Newton's, exact for a quadratic."""
     w, p = ca.SX.sym("w", 2), ca.SX.sym("p", 0)
     f = (w[0] - 0.5) ** 2 + (w[1] - 0.25) ** 2
