@@ -77,13 +77,11 @@ def isolated(scen: Path, out: Path) -> float:
 
 
 def _isolated_main(scen: str, out: str) -> None:
-    from supervisor.runtime.inprocess import run_processes
+    from supervisor.runtime.inprocess import configs, run_processes
     from supervisor.scenario.files import load_fleet
-    from supervisor.scenario.fleet_config import agent_config, supervisor_config
 
     sc, out = load_fleet(scen), Path(out)
-    cfg = supervisor_config(sc, "in-process", out.name, out, sc.seed, min(ISOLATED_S, sc.duration))
-    core, procs = run_processes(cfg, [agent_config(sc, a.id, "in-process", out.name) for a in sc.agents])
+    core, procs = run_processes(*configs(sc, out, min(ISOLATED_S, sc.duration)))
     spent = sum(p.cpu.spent["solve"] + p.cpu.spent["encode"] for p in procs) / core["solves"]
     (out / "isolated.json").write_text(json.dumps({"solve_encode_s": spent}))
 

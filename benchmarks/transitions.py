@@ -76,13 +76,10 @@ def scenario(kind: str, n: int, seed: int, keep_right: float = 1.0) -> dict:
 
 def run_trial(doc: dict, out: Path):
     """One trial in this process; its summary."""
-    from supervisor.runtime.inprocess import run
+    from supervisor.runtime.inprocess import configs, run
     from supervisor.scenario.files import validate
-    from supervisor.scenario.fleet_config import agent_config, supervisor_config
 
-    sc = validate(doc, doc["name"])
-    cfg = supervisor_config(sc, "in-process", out.name, out, sc.seed, None)
-    return run(cfg, [agent_config(sc, a.id, "in-process", out.name) for a in sc.agents])
+    return run(*configs(validate(doc, doc["name"]), out, None))
 
 
 def verdict(s: dict) -> dict:

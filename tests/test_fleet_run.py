@@ -233,13 +233,10 @@ def test_lockstep_runs_are_reproducible_from_the_seed(v5_run, v5, tmp_path):
     """The same scenario and seed again, in this process (supervisor/runtime/inprocess.py: one fixed
     order, no processes to start): the same plants to the last bit and the same packet fates, whatever
     order the five agents' plans reached the real run's supervisor in."""
-    from supervisor.runtime.inprocess import run
-    from supervisor.scenario.fleet_config import agent_config, supervisor_config
+    from supervisor.runtime.inprocess import configs, run
 
     _, _, first = v5_run
-    sc = load_any(str(v5))
-    run(supervisor_config(sc, "in-process", "again", tmp_path, sc.seed, 3.0),
-        [agent_config(sc, a.id, "in-process", "again") for a in sc.agents])
+    run(*configs(load_any(str(v5)), tmp_path, 3.0))
     again = read_events(tmp_path / "events.jsonl")
     states = lambda ev: [e["x"] for e in ev if e["ev"] == "state"]  # noqa: E731
     fates = lambda ev: sorted((e["t"], e["src"], e["dst"], e["fate"], e["delay"]) for e in ev if e["ev"] == "packet")  # noqa: E731

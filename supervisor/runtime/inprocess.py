@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from pathlib import Path
 
 from agents.agent import AgentConfig
 from agents.process import _Process
@@ -21,8 +22,17 @@ from supervisor.reports.summary import write_summary
 from supervisor.reports.summary_schema import Summary
 from supervisor.runtime.config import SupervisorConfig
 from supervisor.runtime.loop import Supervisor
+from supervisor.scenario.fleet_config import agent_config, supervisor_config
+from supervisor.scenario.schema import FleetScenario
 
 JOIN_S = 10.0  # an agent stops on the supervisor's stop message, at once
+
+
+def configs(sc: FleetScenario, out: Path, duration: float | None) -> tuple[SupervisorConfig, list[AgentConfig]]:
+    """The supervisor's and every agent's configuration of ``sc``'s lockstep run here, at its own seed,
+    its event log in ``out`` (``duration`` None: the scenario's)."""
+    return (supervisor_config(sc, "in-process", out.name, out, sc.seed, duration),
+            [agent_config(sc, a.id, "in-process", out.name) for a in sc.agents])
 
 
 def run_core(cfg: SupervisorConfig, agents: list[AgentConfig],
