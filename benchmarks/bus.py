@@ -12,7 +12,9 @@ encode + decode of the same packet with and without the envelope (tag and
 replay checks), each as its path needs it (an insecure run's packet with its
 CRC, a keyed run's without: the tag covers it), in alternating blocks, so that a shared machine's load
 affects both alike; the ratios of neighbouring blocks (p10-p90) show how far
-the load moved them.
+the load moved them. A third variant in the same blocks, the keyed path's
+packet work and its two bare tags with no framing around them, is the floor
+the authenticated path cannot go under with this MAC (decisions D-A1).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 from benchmarks.trajectories import auv_plans
 from bus.codecs import codec_from_spec
-from bus.envelope import EnvelopeError, Opener, Sealer
+from bus.envelope import TAG_BYTES, EnvelopeError, Opener, Sealer, prekeyed
 from bus.keys import RunKeys
 from bus.packet import Packet, Plan, decode_packet, encode_packet
 from bus.run_key import read_key_file, write_key_file
@@ -92,17 +94,33 @@ def auth_overhead(plan: Plan, key: bytes) -> dict:
         frame = sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=k, plan=plan), tagged=True))
         decode_packet(opener.open(key_expr, frame), tagged=True)
 
-    times: dict[str, list[float]] = {"plain": [], "sealed": []}
+    # The floor under `sealed`: its packet work and its two tags (the sender's, the receiver's) over a frame
+    # of its size, with none of the envelope's framing (seq, clock, header, slices, compare, replay check).
+    keyed = prekeyed(key, key_expr)
+    covered = sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=0, plan=plan), tagged=True))[:-TAG_BYTES]
+
+    def floor(k: int) -> None:
+        decode_packet(encode_packet(Packet(agent_id=1, seq=k, plan=plan), tagged=True), tagged=True)
+        h = keyed.copy()
+        h.update(covered)
+        h.digest()
+        h = keyed.copy()
+        h.update(covered)
+        h.digest()
+
+    times: dict[str, list[float]] = {"plain": [], "sealed": [], "floor": []}
+    variants = (("plain", plain), ("sealed", sealed), ("floor", floor))
     for b in range(AUTH_BLOCKS):
-        for name, f in (("plain", plain), ("sealed", sealed)) if b % 2 else (("sealed", sealed), ("plain", plain)):
+        for name, f in variants if b % 2 else variants[::-1]:
             t0 = time.perf_counter()
             for k in range(AUTH_BLOCK):
                 f(k)
             times[name].append((time.perf_counter() - t0) / AUTH_BLOCK * 1e6)
-    plain_us, sealed_us = float(np.median(times["plain"])), float(np.median(times["sealed"]))
+    plain_us, sealed_us, floor_us = (float(np.median(times[name])) for name in ("plain", "sealed", "floor"))
     # each block against its neighbour of the other variant: the spread says how much the load moved
     pairs = np.array(times["sealed"]) / np.array(times["plain"])
     return {"plain_us": plain_us, "authenticated_us": sealed_us, "ratio": sealed_us / plain_us,
+            "floor_us": floor_us, "floor_ratio": floor_us / plain_us,
             "pair_ratio": {"p10": float(np.percentile(pairs, 10)), "p50": float(np.median(pairs)),
                            "p90": float(np.percentile(pairs, 90))},
             "envelope_bytes": len(sealer.seal(key_expr, b"")), "blocks": AUTH_BLOCKS, "per_block": AUTH_BLOCK}
@@ -176,7 +194,8 @@ def table(result: dict) -> str:
     return (f"rtt p50 {rtt['p50']:.0f} us, p99 {rtt['p99']:.0f} us, "
             f"{result['msgs_per_s']:.0f} msgs/s, {result['packet_bytes']} B per packet; "
             f"encode + decode {auth['plain_us']:.1f} us, authenticated {auth['authenticated_us']:.1f} us "
-            f"(x{auth['ratio']:.3f}; block pairs x{auth['pair_ratio']['p10']:.3f}-x{auth['pair_ratio']['p90']:.3f})")
+            f"(x{auth['ratio']:.3f}; block pairs x{auth['pair_ratio']['p10']:.3f}-x{auth['pair_ratio']['p90']:.3f}); "
+            f"its packet work and bare tags alone {auth['floor_us']:.1f} us (x{auth['floor_ratio']:.3f})")
 
 
 if __name__ == "__main__":

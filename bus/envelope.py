@@ -67,9 +67,11 @@ _pack, _unpack, _blake2b, _now, _same = _HEADER.pack, _HEADER.unpack_from, hashl
     hmac.compare_digest  # the clock in microseconds as int(_now() * 1e6): cheaper than time_ns() // 1000
 
 
-def _keyed(key: bytes, key_expr: str):
+def prekeyed(key: bytes, key_expr: str):
     """BLAKE2b keyed with the run key that has absorbed the key expression and a NUL: copied per frame,
-    which skips the key's own block (a third of a tag's cost, measured 1.13 -> 0.80 us)."""
+    which skips the key's own block (a third of a tag's cost, measured 1.13 -> 0.80 us). A key derived per
+    key expression instead would not: hashlib compresses a key's block only when data follows it, so every
+    frame would pay it again (decisions D-A1)."""
     return _blake2b(key_expr.encode() + b"\0", key=key, digest_size=TAG_BYTES)
 
 
@@ -97,7 +99,7 @@ class Sealer:
         try:  # a subscript, not .get(): no method call, and every key expression but the first is there
             keyed = self._keyed[key_expr]
         except KeyError:
-            keyed = self._keyed[key_expr] = None if self.key is None else _keyed(self.key, key_expr)
+            keyed = self._keyed[key_expr] = None if self.key is None else prekeyed(self.key, key_expr)
         if keyed is None:
             return _pack(_UNTAGGED, seq) + message
         frame = _pack(_TAGGED, seq) + message  # one update of it: fewer calls than a join
@@ -131,7 +133,7 @@ class Opener:
             if end < _HEADER_BYTES:
                 raise EnvelopeError(Refusal.malformed, "envelope: truncated tag")
             if self.key:
-                keyed = _keyed(self.key, key_expr) if heard is None else heard[0]
+                keyed = prekeyed(self.key, key_expr) if heard is None else heard[0]
                 h = keyed.copy()
                 h.update(data[:end])
                 if not _same(data[end:], h.digest()):

@@ -3,6 +3,7 @@ are refused, and any corruption raises EnvelopeError."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import struct
 import time
@@ -113,6 +114,18 @@ def test_header_fields_are_under_the_tag():
     (seq,) = struct.unpack_from(">Q", frame, 4)
     struct.pack_into(">Q", frame, 4, seq + 1)  # a later seq to pass the replay check: the tag breaks
     assert refusal(Opener(KEY), KEY_EXPR, bytes(frame)) is Refusal.forged
+
+
+def test_the_tag_is_keyed_blake2b_over_the_key_expression_and_the_frame():
+    """D3's tag, computed in one call of hashlib's keyed BLAKE2b-128: the sealer's copies of its pre-keyed hash
+    (the key expression absorbed once) give the same bytes, on each key expression and at every frame."""
+    sealer = Sealer(KEY)
+    for key_expr, message in ((KEY_EXPR, b"x" * 300), ("dnmpc/run/plan/2", b""), (KEY_EXPR, b"y" * 129)):
+        frame = sealer.seal(key_expr, message)
+        covered = frame[:-TAG_BYTES]
+        assert covered[:4] == b"DE\x01\x01" and covered[12:] == message
+        tag = hashlib.blake2b(key_expr.encode() + b"\0" + covered, key=KEY, digest_size=16).digest()
+        assert frame[-TAG_BYTES:] == tag
 
 
 def test_key_files(tmp_path):
