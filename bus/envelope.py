@@ -69,9 +69,8 @@ _pack, _unpack, _blake2b, _now, _same = _HEADER.pack, _HEADER.unpack_from, hashl
 
 def prekeyed(key: bytes, key_expr: str):
     """BLAKE2b keyed with the run key that has absorbed the key expression and a NUL: copied per frame,
-    which skips the key's own block (a third of a tag's cost, measured 1.13 -> 0.80 us). A key derived per
-    key expression instead would not: hashlib compresses a key's block only when data follows it, so every
-    frame would pay it again (decisions D-A1)."""
+    which skips building a keyed hash (measured 1.13 -> 0.80 us a tag). hashlib's BLAKE2b keeps up to two
+    blocks unhashed, so the key's block is compressed at every frame all the same (decisions D-A1)."""
     return _blake2b(key_expr.encode() + b"\0", key=key, digest_size=TAG_BYTES)
 
 
