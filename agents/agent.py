@@ -21,7 +21,7 @@ from agents.controller import Controller, Source
 from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
-from agents.reference import PathClock, WaypointPath, slot_approach, unwrap_heading
+from agents.reference import PathClock, WaypointPath, path_approach, slot_approach, unwrap_heading
 from agents.right_of_way import RightOfWay
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id
@@ -77,6 +77,10 @@ class _Known:
 # The goal keeps this many R_min from every neighbour's plan (agents/right_of_way.py): R_min, the
 # separation penalty's margin (1 m) and room for the plan to deviate from its goal.
 CLEARANCE = 1.5
+# A neighbour this many R_min from the own plan, or ahead of the own position, may still meet the goal
+# within a few horizons: the right of way relaxes fast, and a held-up vehicle catches up at its path's
+# speed, only where none is that near (decisions D-R1, D-R2).
+MARGIN = 2 * CLEARANCE
 # An agent on its own path heads straight for the path's point when farther than this (m) from it
 # at the path's end; within it, the path's end holds.
 HOME_RADIUS = 0.25
@@ -107,7 +111,12 @@ class Agent:
         self.seq = 0
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
         self.path_left = np.inf  # of an own path at its current time (m)
-        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * cfg.collision.r_min, tuple(cfg.model.position))
+        r_min = cfg.collision.r_min
+        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * r_min, tuple(cfg.model.position), MARGIN * r_min)
+        # the half circle an own path's homing turns back on (D-R3): at the path's speed and the turn-rate bound
+        rate = cfg.model.turn_rate_max
+        self.turn_radius = 0.0 if rate is None or cfg.reference is None else cfg.reference.speed / rate
+        self.plan: np.ndarray | None = None  # the last plan's outputs, shifted to the next step
 
     def receive(self, data: bytes, now: float) -> None:
         """One delivered packet: validated, stale ones ignored, the leader's plan kept for relaying."""
@@ -150,7 +159,9 @@ class Agent:
             a[k, :2] = np.subtract(slots[j], slots[cfg.id])
         return a
 
-    def goal(self, t: float, z0: np.ndarray) -> np.ndarray:
+    def goal(self, t: float, z0: np.ndarray, nearby: np.ndarray | None = None) -> np.ndarray:
+        """The goal trajectory at the horizon's steps from t; ``nearby``: the active neighbours'
+        positions now (rows), which hold back an own path's catch-up."""
         cfg = self.cfg
         times = t + cfg.model.T * np.arange(cfg.Np + 1)
         if cfg.reference is not None:  # the leader's reference or the agent's own goal
@@ -162,11 +173,14 @@ class Agent:
                 self.path_left = path.remaining(tau)  # an own path ends in a hold: the most its goal moves aside
                 # ended for a vehicle whose nearest path point is the end (one past it too), before the
                 # path's slowing point gets there (decisions D66)
-                ended = path.remaining(max(tau, self.path_clock.progress)) < HOME_RADIUS
-                if (self.path_clock.waiting or ended) and gap > HOME_RADIUS:
+                left = path.remaining(max(tau, self.path_clock.progress))
+                if (self.path_clock.waiting or left < HOME_RADIUS) and gap > HOME_RADIUS:
                     # Head straight for the path's point: a vehicle without brakes or a sideways thrust
-                    # cannot park beside a goal that points elsewhere (decisions D31).
-                    g = WaypointPath([z0[:2], g[0, :2]], path.speed, arrival_rate=path.arrival_rate)(times - t)
+                    # cannot park beside a goal that points elsewhere (decisions D31); on through it at
+                    # the path's speed only with the way ahead clear (D91, D-R2).
+                    clear = self.right_of_way.offset == 0 and self._way_clear(z0[:2], g[0, :2], nearby)
+                    g = path_approach(z0[:2], float(z0[2]), g[0, :2], left if clear else 0.0, path,
+                                      self.turn_radius, times - t)
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
@@ -178,6 +192,14 @@ class Agent:
         else:  # nothing heard from the leader yet: keep going as we are
             g = constant_velocity_tail(z0, times - t)
         return unwrap_heading(g, z0[2])
+
+    def _way_clear(self, position: np.ndarray, point: np.ndarray, nearby: np.ndarray | None) -> bool:
+        """No neighbour within MARGIN R_min of ``position`` on the side of ``point``."""
+        if nearby is None or not len(nearby):
+            return True
+        rel = nearby - position
+        ahead = rel @ (point - position) > 0
+        return not np.any(ahead & (np.linalg.norm(rel, axis=1) < MARGIN * self.cfg.collision.r_min))
 
     def trim(self, goal: np.ndarray) -> np.ndarray:
         """The terminal law's u_ref: the trim input of the own path's current speed (0 once it holds
@@ -212,15 +234,18 @@ class Agent:
             if known is not None and t - known.stamp <= cfg.delta_bar:
                 neigh[s], _ = resample(known.traj, times)  # tail recovery [5.22]
                 active[s] = 1.0
-        goal = self.goal(t, z0)
+        pos = list(mdl.position)
+        goal = self.goal(t, z0, neigh[active > 0][:, 0, pos])
         if cfg.keep_right:
-            goal = self.right_of_way(goal, neigh, active, mdl.T, self.path_left)
+            own = constant_velocity_tail(z0, times - t) if self.plan is None else self.plan
+            goal = self.right_of_way(goal, neigh, active, mdl.T, own, self.path_left)
             self.counts["keep_right"] += self.right_of_way.offset > 0
         sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
                         neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),
                         rho_x=np.full(cfg.Np + 1, cfg.constraint_margin))
         step = self.controller.step(sp)
         plan_z = step.solution.outputs
+        self.plan = np.vstack([plan_z[1:], plan_z[-1:]])
         sent = self.codec.encode(times, plan_z)  # within xi_N by construction [5.20]
         plan = Plan(stamp=float(t + self.offset), T=mdl.T, np=cfg.Np + 1, n=mdl.nz, codec_id=sent.codec.codec_id,
                     codec_param=sent.codec.param, payload=sent.payload)  # stamped with local time

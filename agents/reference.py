@@ -127,6 +127,45 @@ def slot_approach(slot: np.ndarray, position: np.ndarray, dt: np.ndarray, cruise
     return WaypointPath([position, slot[-1, :2]], speed, arrival_rate=rate)(dt)
 
 
+def path_approach(position: np.ndarray, heading: float, point: np.ndarray, left: float, path: WaypointPath,
+                  radius: float, dt: np.ndarray) -> np.ndarray:
+    """A run from ``position`` through the own path's ``point`` at the path's speed, at times ``dt``
+    from now, slowing as the vehicle coasts only over the last of the way to the path's end, ``left``
+    beyond the point (0: to the point). A vehicle that cannot brake or move sideways does not park
+    beside a goal that points elsewhere (decisions D31), and one held up mid-path catches up at the
+    path's speed: a run that slowed to the point itself, a leash ahead, crawled at the coast rate
+    times the leash (1 m/s; D91, D-R2). Straight when the point is ahead of ``heading``; behind it,
+    the run first turns on a circle of ``radius`` towards the point's side until it points at it: a
+    straight run at pi from the heading left vehicles at rest at u = 0 a few metres from their goals
+    (D-R3)."""
+    ahead = np.asarray(point, dtype=float) - position
+    h = np.array([np.cos(heading), np.sin(heading)])
+    side = 1.0 if h[0] * ahead[1] - h[1] * ahead[0] >= 0 else -1.0  # +1: the point is on the left
+    centre = position + side * radius * np.array([-h[1], h[0]])
+    turn = 0.0  # the arc's angle
+    if ahead @ h < 0 and radius > 0 and np.linalg.norm(point - centre) > 1.01 * radius:
+        phi = np.linspace(0.0, 2 * np.pi, 721)  # up to where the arc's tangent points at the point
+        th = heading + side * phi
+        to = point - (centre + side * radius * np.column_stack([np.sin(th), -np.cos(th)]))
+        aims = np.cos(th) * to[:, 0] + np.sin(th) * to[:, 1] >= 0.9999 * np.linalg.norm(to, axis=1)
+        turn = float(phi[np.argmax(aims)])
+    th_end = heading + side * turn
+    start = centre + side * radius * np.array([np.sin(th_end), -np.cos(th_end)]) if turn else position
+    line = np.asarray(point, dtype=float) - start
+    far = max(float(np.linalg.norm(line)), 1e-9)
+    u = line / far
+    arc_len = radius * turn
+    profile = WaypointPath([[0.0, 0.0], [arc_len + far + left, 0.0]], path.speed, arrival_rate=path.arrival_rate)(dt)
+    s, v = profile[:, 0], profile[:, 3]
+    ta = heading + side * np.minimum(s, arc_len) / max(radius, 1e-9)
+    on_arc = s < arc_len
+    d = np.maximum(s - arc_len, 0.0)[:, None]
+    pos = np.where(on_arc[:, None], centre + side * radius * np.column_stack([np.sin(ta), -np.cos(ta)]), start + d * u)
+    th = np.where(on_arc, ta, np.arctan2(u[1], u[0]))
+    rate = np.where(on_arc, side * v / max(radius, 1e-9), 0.0)
+    return np.column_stack([pos, th, v * np.cos(th), v * np.sin(th), rate])
+
+
 def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.ndarray:
     """Shift goal headings by multiples of 2 pi to lie nearest ``theta_now``, continuous in time."""
     g = np.array(goal, dtype=float)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.reference import PathClock, WaypointPath, slot_approach
-from agents.right_of_way import CROWD_RANGE, RANGE, RightOfWay, clearing_offset, keep_right
+from agents.reference import PathClock, WaypointPath, path_approach, slot_approach
+from agents.right_of_way import CROWD_RANGE, RANGE, RELAX, RELAX_FAST, RightOfWay, clearing_offset, keep_right
 
 
 def test_keep_right_moves_the_goal_to_the_right_of_its_heading():
@@ -45,25 +45,74 @@ def test_clearing_offset_is_the_least_quarter_unit_that_keeps_the_clearance():
     assert clearing_offset(goal, crowd, np.ones(2), (0, 1), 3.0, unit=2.0) == pytest.approx(2.0 * CROWD_RANGE)
 
 
-def test_right_of_way_grows_at_once_and_relaxes_slowly():
-    rule = RightOfWay(unit=2.0, clearance=3.0, position=(0, 1))
-    head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]
-    moved = rule(_east(), head_on, np.ones(1), dt=0.1)
-    assert rule.offset == pytest.approx(2.5)
-    np.testing.assert_allclose(moved[:, 1], -2.5)  # to the right of an eastward heading
-    clear = rule(_east(), head_on, np.zeros(1), dt=0.1)  # the neighbour gone: back by 0.5 m/s * 0.1 s
-    assert rule.offset == pytest.approx(2.45)
-    np.testing.assert_allclose(clear[:, 1], -2.45)
+def _rule() -> RightOfWay:
+    return RightOfWay(unit=2.0, clearance=3.0, position=(0, 1), margin=6.0)
+
+
+def _east_at(x0: float, step: float, y: float) -> np.ndarray:
+    """A neighbour plan of five steps along y from x0, ``step`` m per step."""
+    return np.column_stack([x0 + step * np.arange(5.0), np.full(5, y)])[None]
+
+
+def test_right_of_way_grows_at_once_and_relaxes_fast_only_where_nobody_near_can_meet_the_relaxed_goal():
+    dt = 0.1
+    own = keep_right(_east(), 2.5)  # the own plan, on the moved goal
+    for after, expected in [(np.zeros(1), 2.5 - RELAX_FAST * dt),  # the neighbour gone: fast
+                            (np.ones(1), 2.5 - RELAX * dt),  # coming at the own plan, 2.33 from the relaxed goal
+                            ]:
+        rule = _rule()
+        moved = rule(_east(), _east_at(10.0, -1.0, 0.0), np.ones(1), dt=dt, own=_east())  # head-on
+        assert rule.offset == pytest.approx(2.5)
+        np.testing.assert_allclose(moved[:, 1], -2.5)  # to the right of an eastward heading
+        # 3.5 m right of the goal's line, 4.03 from the goal itself: no offset needed (need 0)
+        relaxed = rule(_east(), _east_at(10.0, -1.0, -3.5), after, dt=dt, own=own)
+        assert rule.offset == pytest.approx(expected)
+        np.testing.assert_allclose(relaxed[:, 1], -expected)
+    rule = _rule()
+    rule(_east(), _east_at(10.0, -1.0, 0.0), np.ones(1), dt=dt, own=_east())
+    rule(_east(), _east_at(6.0, 2.0, -3.5), np.ones(1), dt=dt, own=own)  # from there, moving away: fast
+    assert rule.offset == pytest.approx(2.5 - RELAX_FAST * dt)
 
 
 def test_right_of_way_never_moves_the_goal_farther_than_its_cap():
-    rule = RightOfWay(unit=2.0, clearance=3.0, position=(0, 1))
-    head_on = np.column_stack([10 - np.arange(5.0), np.zeros(5)])[None]
-    moved = rule(_east(), head_on, np.ones(1), dt=0.1, cap=1.0)  # 1 m from where its path ends
+    rule = _rule()
+    head_on = _east_at(10.0, -1.0, 0.0)
+    moved = rule(_east(), head_on, np.ones(1), dt=0.1, own=_east(), cap=1.0)  # 1 m from where its path ends
     assert rule.offset == pytest.approx(1.0)  # 2.5 would clear, the cap keeps it at its goal
     np.testing.assert_allclose(moved[:, 1], -1.0)
-    rule(_east(), head_on, np.ones(1), dt=0.1, cap=0.0)
+    rule(_east(), head_on, np.ones(1), dt=0.1, own=_east(), cap=0.0)
     assert rule.offset == 0.0
+
+
+def test_path_approach_runs_at_the_path_speed_and_slows_only_where_the_path_ends():
+    k, v = 0.2, 2.0
+    path = WaypointPath([[0, 0], [100, 0]], speed=v, arrival_rate=k)
+    dt = 0.1 * np.arange(21)
+    start = np.array([20.0, -6.0])  # held up 6 m beside the path, its point 5 m ahead at x = 25
+    mid = path_approach(start, math.atan2(6.0, 5.0), np.array([25.0, 0.0]), 75.0, path, 2.0, dt)
+    np.testing.assert_allclose(np.hypot(mid[:, 3], mid[:, 4]), v)  # 75 m left: the path's speed throughout
+    np.testing.assert_allclose((mid[1:, 1] + 6.0) / (mid[1:, 0] - 20.0), 6.0 / 5.0)  # straight through the point
+    end = path_approach(np.array([97.0, -4.0]), 0.0, np.array([100.0, 0.0]), 0.0, path, 2.0, dt)  # 5 m from the end
+    rest = 5.0 - np.linalg.norm(end[:, :2] - [97.0, -4.0], axis=1)
+    np.testing.assert_allclose(np.hypot(end[1:, 3], end[1:, 4]), k * rest[1:])  # coasting to rest at the end
+
+
+def test_path_approach_to_a_point_behind_turns_back_on_a_circle_first():
+    k, v, r = 0.2, 2.0, 2.0
+    path = WaypointPath([[0, 0], [100, 0]], speed=v, arrival_rate=k)
+    dt = 0.05 * np.arange(1200)
+    point = np.array([-5.0, 1.0])  # behind an eastward heading, on its left
+    run = path_approach(np.zeros(2), 0.0, point, 0.0, path, r, dt)
+    np.testing.assert_allclose(run[0, :3], 0.0, atol=1e-12)  # from the vehicle, along its heading
+    turning = run[:, 5] != 0
+    np.testing.assert_allclose(np.linalg.norm(run[turning, :2] - [0.0, r], axis=1), r)  # a left circle about (0, r)
+    assert np.all(run[turning, 5] > 0) and turning[1] and not turning[-1]
+    last = np.flatnonzero(turning)[-1] + 1  # then straight at the point
+    to = point - run[last, :2]
+    np.testing.assert_allclose(run[last, 2], math.atan2(to[1], to[0]), atol=0.02)
+    np.testing.assert_allclose(run[-1, :2], point, atol=0.01)
+    length = r * run[last - 1, 2] + np.linalg.norm(to)  # the run slows as the vehicle coasts to its end
+    assert np.hypot(run[last, 3], run[last, 4]) < k * length
 
 
 def test_slot_approach_runs_straight_at_the_slot_faster_by_what_the_gap_would_coast_off():

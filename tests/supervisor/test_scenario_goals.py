@@ -150,8 +150,9 @@ def test_a_follower_far_off_its_slot_heads_for_it_and_the_leader_keeps_right_of_
 
 def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there():
     """swap8's agent 1 flies west from (20, 0) to (-20, 0). 2 m past the end while its path's point,
-    slowing as the AUV coasts, is still 1 m short of it: its goal points back east at the point
-    (D66), not west along the path, which it could not turn out of without thrusting away."""
+    slowing as the AUV coasts, is still 1 m short of it: its goal heads back east to the point (D66),
+    not west along the path, which it could not turn out of without thrusting away; it starts along
+    the vehicle's heading and turns back on a circle (D-R3), not at pi from the heading."""
     swap = load_fleet("scenarios/swap8.toml")
     agent = Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r"))
     path = agent.cfg.reference
@@ -161,5 +162,8 @@ def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there
         g = agent.goal(float(t), past)
     assert path.remaining(float(t)) > 0.25  # the path's own time has not ended
     np.testing.assert_allclose(g[0, :2], past[:2])  # a run from the vehicle ...
-    np.testing.assert_allclose(np.cos(g[:, 2]), 1.0)  # ... heading east, back to the point
-    assert g[-1, 0] > past[0]
+    np.testing.assert_allclose(np.cos(g[0, 2]), -1.0)  # ... along its heading, west ...
+    radius = path.speed / agent.cfg.model.turn_rate_max  # ... turning at the rate bound at the path's speed
+    turning = np.hypot(g[:, 3], g[:, 4]) / radius
+    np.testing.assert_allclose(np.abs(g[1:, 5]), turning[1:])
+    assert np.all(np.diff(np.cos(g[:, 2])) > 0)  # towards east
