@@ -77,9 +77,9 @@ class _Known:
 # The goal keeps this many R_min from every neighbour's plan (agents/right_of_way.py): R_min, the
 # separation penalty's margin (1 m) and room for the plan to deviate from its goal.
 CLEARANCE = 1.5
-# A neighbour this many R_min from the own plan, or ahead of the own position, may still meet the goal
-# within a few horizons: the right of way relaxes fast, and a held-up vehicle catches up at its path's
-# speed, only where none is that near (decisions D-R1, D-R2).
+# A neighbour this many R_min ahead of the own position may still meet the goal within a few horizons:
+# a held-up vehicle catches up at its path's speed only where none is that near (decisions D-R2); the
+# right of way relaxes fast only while every neighbour twice as near the own plan moves away (D-R1).
 MARGIN = 2 * CLEARANCE
 # An agent on its own path heads straight for the path's point when farther than this (m) from it
 # at the path's end; within it, the path's end holds.
@@ -112,7 +112,8 @@ class Agent:
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
         self.path_left = np.inf  # of an own path at its current time (m)
         r_min = cfg.collision.r_min
-        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * r_min, tuple(cfg.model.position), MARGIN * r_min)
+        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * r_min, tuple(cfg.model.position),
+                                       2 * MARGIN * r_min)
         # the half circle an own path's homing turns back on (D-R3): at the path's speed and the turn-rate bound
         rate = cfg.model.turn_rate_max
         self.turn_radius = 0.0 if rate is None or cfg.reference is None else cfg.reference.speed / rate

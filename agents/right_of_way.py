@@ -18,10 +18,9 @@ circling their goals, decisions D51), CROWD_RANGE units where none clears.
 Head-on pairs then pass left to left, a crossing vehicle passes behind one
 coming from its right, N-way crossings turn into a roundabout. The offset
 relaxes back at RELAX (m/s) once a smaller one clears, so the goal does not
-jump back and forth, and at RELAX_FAST once no neighbour can meet the relaxed
-goal: every plan that comes within ``margin`` of the own plan either clears
-the relaxed goal over the whole horizon or moves away from the own plan
-(their closest approach is now). Relaxing fast everywhere brought vehicles
+jump back and forth, and at RELAX_FAST once every neighbour plan that comes
+within ``margin`` of the own plan moves away from it (their closest approach
+is now). Relaxing fast everywhere brought vehicles
 back into the crowd sooner and into each other (decisions D91); relaxing at
 RELAX everywhere held offsets of 10-15 m for 20-30 s after the crossing had
 cleared (D-R1). The OCP, the potential and its bounds (the small-gain
@@ -36,7 +35,7 @@ import numpy as np
 RANGE = 3.0  # the largest offset, in units, against one neighbour
 CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D51)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
-RELAX_FAST = 2.0  # m/s: once no neighbour near the own plan can meet the relaxed goal (D-R1)
+RELAX_FAST = 2.0  # m/s: once every neighbour near the own plan moves away from it (D-R1)
 
 
 def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
@@ -66,24 +65,20 @@ def clearing_offset(goal: np.ndarray, neighbours: np.ndarray, active: np.ndarray
     return float(CROWD_RANGE * unit)
 
 
-def nobody_meets(relaxed: np.ndarray, own: np.ndarray, neighbours: np.ndarray, active: np.ndarray,
-                 position: tuple[int, ...], clearance: float, margin: float) -> bool:
+def all_apart(own: np.ndarray, neighbours: np.ndarray, active: np.ndarray, position: tuple[int, ...],
+              margin: float) -> bool:
     """Whether every active neighbour plan that comes within ``margin`` of the own plan ``own`` (at
-    the same steps) keeps ``clearance`` from the ``relaxed`` goal at every step or is at its closest
-    to the own plan now, moving apart."""
+    the same steps) is at its closest to it now: moving apart."""
     live = neighbours[active > 0][:, :, list(position)]
     if not len(live):
         return True
     to_own = np.linalg.norm(live - own[None, :, list(position)], axis=2)
-    near = np.min(to_own, axis=1) < margin
-    apart = np.argmin(to_own, axis=1) == 0
-    clears = np.min(np.linalg.norm(live - relaxed[None, :, list(position)], axis=2), axis=1) >= clearance
-    return bool(np.all(~near | apart | clears))
+    return bool(np.all((np.min(to_own, axis=1) >= margin) | (np.argmin(to_own, axis=1) == 0)))
 
 
 class RightOfWay:
     """The goal offset of one agent from step to step: at once as large as the conflict needs, back
-    to a smaller one at RELAX, at RELAX_FAST where nobody near can meet the relaxed goal."""
+    to a smaller one at RELAX, at RELAX_FAST where every neighbour near moves away."""
 
     def __init__(self, unit: float, clearance: float, position: tuple[int, ...], margin: float):
         self.unit, self.clearance, self.position, self.margin = unit, clearance, position, margin
@@ -96,8 +91,7 @@ class RightOfWay:
         agent's last plan at the goal's steps."""
         need = clearing_offset(goal, neighbours, active, self.position, self.clearance, self.unit)
         fast = max(self.offset - RELAX_FAST * dt, 0.0)
-        if need <= fast and nobody_meets(keep_right(goal, fast), own, neighbours, active, self.position,
-                                        self.clearance, self.margin):
+        if need <= fast and all_apart(own, neighbours, active, self.position, self.margin):
             self.offset = min(fast, cap)
         else:
             self.offset = min(max(need, self.offset - RELAX * dt), cap)

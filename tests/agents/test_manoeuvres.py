@@ -54,24 +54,21 @@ def _east_at(x0: float, step: float, y: float) -> np.ndarray:
     return np.column_stack([x0 + step * np.arange(5.0), np.full(5, y)])[None]
 
 
-def test_right_of_way_grows_at_once_and_relaxes_fast_only_where_nobody_near_can_meet_the_relaxed_goal():
+def test_right_of_way_grows_at_once_and_relaxes_fast_only_while_every_neighbour_near_moves_away():
     dt = 0.1
     own = keep_right(_east(), 2.5)  # the own plan, on the moved goal
-    for after, expected in [(np.zeros(1), 2.5 - RELAX_FAST * dt),  # the neighbour gone: fast
-                            (np.ones(1), 2.5 - RELAX * dt),  # coming at the own plan, 2.33 from the relaxed goal
-                            ]:
+    # each neighbour 3.5 m right of the goal's line or farther, 4.03 from the goal itself at least: need 0
+    for after, active, expected in [(_east_at(10.0, -1.0, -3.5), 0.0, 2.5 - RELAX_FAST * dt),  # gone: fast
+                                    (_east_at(10.0, -1.0, -3.5), 1.0, 2.5 - RELAX * dt),  # coming at the own plan
+                                    (_east_at(6.0, 2.0, -3.5), 1.0, 2.5 - RELAX_FAST * dt),  # from there, away
+                                    (_east_at(30.0, -1.0, -3.5), 1.0, 2.5 - RELAX_FAST * dt)]:  # coming, > margin
         rule = _rule()
         moved = rule(_east(), _east_at(10.0, -1.0, 0.0), np.ones(1), dt=dt, own=_east())  # head-on
         assert rule.offset == pytest.approx(2.5)
         np.testing.assert_allclose(moved[:, 1], -2.5)  # to the right of an eastward heading
-        # 3.5 m right of the goal's line, 4.03 from the goal itself: no offset needed (need 0)
-        relaxed = rule(_east(), _east_at(10.0, -1.0, -3.5), after, dt=dt, own=own)
+        relaxed = rule(_east(), after, np.full(1, active), dt=dt, own=own)
         assert rule.offset == pytest.approx(expected)
         np.testing.assert_allclose(relaxed[:, 1], -expected)
-    rule = _rule()
-    rule(_east(), _east_at(10.0, -1.0, 0.0), np.ones(1), dt=dt, own=_east())
-    rule(_east(), _east_at(6.0, 2.0, -3.5), np.ones(1), dt=dt, own=own)  # from there, moving away: fast
-    assert rule.offset == pytest.approx(2.5 - RELAX_FAST * dt)
 
 
 def test_right_of_way_never_moves_the_goal_farther_than_its_cap():
