@@ -21,8 +21,8 @@ from agents.controller import Controller, Source
 from agents.models.base import VehicleModel
 from agents.neighbours import constant_velocity_tail, resample
 from agents.ocp import CollisionSpec, OcpProblem, OcpSolver, StepParams
-from agents.reference import PathClock, WaypointPath, path_approach, slot_approach, unwrap_heading
-from agents.right_of_way import RightOfWay
+from agents.reference import PathClock, WaypointPath, slot_approach, unwrap_heading
+from agents.right_of_way import RightOfWay, way_clear
 from bus.clock import LocalClock
 from bus.codecs import Trajectory, codec_by_id
 from bus.codecs.guard import CodecGuard
@@ -81,9 +81,6 @@ CLEARANCE = 1.5
 # a held-up vehicle catches up at its path's speed only where none is that near (decisions D-R2); the
 # right of way relaxes fast only while every neighbour twice as near the own plan moves away (D-R1).
 MARGIN = 2 * CLEARANCE
-# An agent on its own path heads straight for the path's point when farther than this (m) from it
-# at the path's end; within it, the path's end holds.
-HOME_RADIUS = 0.25
 
 
 def _trajectory(plan: Plan, offset: float) -> Trajectory:
@@ -110,13 +107,9 @@ class Agent:
         self.rejections = Rejections(log, f"agent {cfg.id}")  # refused messages, by kind and sender
         self.seq = 0
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
-        self.path_left = np.inf  # of an own path at its current time (m)
-        r_min = cfg.collision.r_min
-        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * r_min, tuple(cfg.model.position),
-                                       2 * MARGIN * r_min)
-        # the half circle an own path's homing turns back on (D-R3): at the path's speed and the turn-rate bound
-        rate = cfg.model.turn_rate_max
-        self.turn_radius = 0.0 if rate is None or cfg.reference is None else cfg.reference.speed / rate
+        self.r_min = cfg.collision.r_min
+        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * self.r_min, tuple(cfg.model.position),
+                                       2 * MARGIN * self.r_min)
         self.plan: np.ndarray | None = None  # the last plan's outputs, shifted to the next step
 
     def receive(self, data: bytes, now: float) -> None:
@@ -165,23 +158,13 @@ class Agent:
         positions now (rows), which hold back an own path's catch-up."""
         cfg = self.cfg
         times = t + cfg.model.T * np.arange(cfg.Np + 1)
-        if cfg.reference is not None:  # the leader's reference or the agent's own goal
-            path = cfg.reference
-            tau = t if self.path_clock is None else self.path_clock(t, z0[:2], path)
-            g = path(times - t + tau)
-            gap = float(np.linalg.norm(g[0, :2] - z0[:2]))
-            if self.path_clock is not None:
-                self.path_left = path.remaining(tau)  # an own path ends in a hold: the most its goal moves aside
-                # ended for a vehicle whose nearest path point is the end (one past it too), before the
-                # path's slowing point gets there (decisions D66)
-                left = path.remaining(max(tau, self.path_clock.progress))
-                if (self.path_clock.waiting or left < HOME_RADIUS) and gap > HOME_RADIUS:
-                    # Head straight for the path's point: a vehicle without brakes or a sideways thrust
-                    # cannot park beside a goal that points elsewhere (decisions D31); on through it at
-                    # the path's speed only with the way ahead clear (D91, D-R2).
-                    clear = self.right_of_way.offset == 0 and self._way_clear(z0[:2], g[0, :2], nearby)
-                    g = path_approach(z0[:2], float(z0[2]), g[0, :2], left if clear else 0.0, path,
-                                      self.turn_radius, times - t)
+        if cfg.reference is not None and self.path_clock is None:  # the leader's reference
+            g = cfg.reference(times)
+        elif cfg.reference is not None:  # the agent's own path; on beyond its point only with the way clear
+            rate = cfg.model.turn_rate_max  # the homing run turns back at it, at the path's speed (D-R3)
+            g = self.path_clock.goal(t, z0, cfg.reference, times - t, cfg.reference.speed / rate if rate else 0.0,
+                                     lambda p: self.right_of_way.offset == 0
+                                     and way_clear(z0[:2], p, nearby, MARGIN * self.r_min))
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
@@ -193,14 +176,6 @@ class Agent:
         else:  # nothing heard from the leader yet: keep going as we are
             g = constant_velocity_tail(z0, times - t)
         return unwrap_heading(g, z0[2])
-
-    def _way_clear(self, position: np.ndarray, point: np.ndarray, nearby: np.ndarray | None) -> bool:
-        """No neighbour within MARGIN R_min of ``position`` on the side of ``point``."""
-        if nearby is None or not len(nearby):
-            return True
-        rel = nearby - position
-        ahead = rel @ (point - position) > 0
-        return not np.any(ahead & (np.linalg.norm(rel, axis=1) < MARGIN * self.cfg.collision.r_min))
 
     def trim(self, goal: np.ndarray) -> np.ndarray:
         """The terminal law's u_ref: the trim input of the own path's current speed (0 once it holds
@@ -239,7 +214,8 @@ class Agent:
         goal = self.goal(t, z0, neigh[active > 0][:, 0, pos])
         if cfg.keep_right:
             own = constant_velocity_tail(z0, times - t) if self.plan is None else self.plan
-            goal = self.right_of_way(goal, neigh, active, mdl.T, own, self.path_left)
+            cap = np.inf if self.path_clock is None else self.path_clock.left  # an own path's hold (D65)
+            goal = self.right_of_way(goal, neigh, active, mdl.T, own, cap)
             self.counts["keep_right"] += self.right_of_way.offset > 0
         sp = StepParams(x0=x, goal=goal, u_ref=self.trim(goal),
                         neighbours=neigh if len(cfg.neighbours) else None, active=active, align=self.align(t),

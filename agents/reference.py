@@ -11,6 +11,8 @@ rounded by a circular arc of ``turn_radius`` tangent to both segments
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 
@@ -175,6 +177,11 @@ def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.nd
     return g
 
 
+# An agent on its own path heads straight for the path's point when farther than this (m) from it
+# at the path's end; within it, the path's end holds.
+HOME_RADIUS = 0.25
+
+
 class PathClock:
     """The time along an own path: reference time, unless the vehicle has fallen behind.
 
@@ -196,6 +203,7 @@ class PathClock:
         self.leash = leash
         self.progress = 0.0  # path time of the point nearest to the vehicle
         self.waiting = False
+        self.left = np.inf  # the path length left at the path's time (m)
 
     def __call__(self, t: float, position: np.ndarray, path: WaypointPath) -> float:
         ahead = self.leash / path.speed
@@ -204,3 +212,20 @@ class PathClock:
         tau = min(t, self.progress + ahead)
         self.waiting = bool(np.linalg.norm(path(tau)[0, :2] - position) > self.leash)
         return tau
+
+    def goal(self, t: float, z0: np.ndarray, path: WaypointPath, dt: np.ndarray, radius: float,
+             clear: Callable[[np.ndarray], bool]) -> np.ndarray:
+        """The path at times ``dt`` from its time for a vehicle at ``z0`` (fleet coordinates), or a run
+        from the vehicle through the path's point (path_approach, turning back on ``radius``) while it
+        waits or once the path has ended for it: at its end, or with its nearest point there (one past
+        it too), before the path's slowing point gets there (decisions D66). The run goes on beyond the
+        point at the path's speed only where ``clear(point)`` (D-R2)."""
+        tau = self(t, z0[:2], path)
+        g = path(dt + tau)
+        self.left = path.remaining(tau)
+        left = path.remaining(max(tau, self.progress))
+        if (self.waiting or left < HOME_RADIUS) and np.linalg.norm(g[0, :2] - z0[:2]) > HOME_RADIUS:
+            # Head straight for the path's point: a vehicle without brakes or a sideways thrust cannot
+            # park beside a goal that points elsewhere (decisions D31).
+            g = path_approach(z0[:2], float(z0[2]), g[0, :2], left if clear(g[0, :2]) else 0.0, path, radius, dt)
+        return g

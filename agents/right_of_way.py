@@ -96,3 +96,12 @@ class RightOfWay:
         else:
             self.offset = min(max(need, self.offset - RELAX * dt), cap)
         return keep_right(goal, self.offset) if self.offset > 0 else goal
+
+
+def way_clear(position: np.ndarray, point: np.ndarray, nearby: np.ndarray | None, reach: float) -> bool:
+    """No neighbour (rows of ``nearby``: positions) within ``reach`` of ``position`` on the side of
+    ``point``."""
+    if nearby is None or not len(nearby):
+        return True
+    rel = nearby - position
+    return not np.any((rel @ (point - position) > 0) & (np.linalg.norm(rel, axis=1) < reach))
