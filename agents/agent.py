@@ -161,7 +161,8 @@ class Agent:
         if cfg.reference is not None and self.path_clock is None:  # the leader's reference
             g = cfg.reference(times)
         elif cfg.reference is not None:  # the agent's own path; on beyond its point only with the way clear
-            rate = cfg.model.turn_rate_max  # the homing run turns back at it, at the path's speed (D-R3)
+            # the homing run turns back at the turn-rate bound, at the path's speed, where no offset holds (D-R3)
+            rate = cfg.model.turn_rate_max if self.right_of_way.offset == 0 else None
             g = self.path_clock.goal(t, z0, cfg.reference, times - t, cfg.reference.speed / rate if rate else 0.0,
                                      lambda p: self.right_of_way.offset == 0
                                      and way_clear(z0[:2], p, nearby, MARGIN * self.r_min))
