@@ -11,6 +11,8 @@ rounded by a circular arc of ``turn_radius`` tangent to both segments
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 
@@ -127,6 +129,45 @@ def slot_approach(slot: np.ndarray, position: np.ndarray, dt: np.ndarray, cruise
     return WaypointPath([position, slot[-1, :2]], speed, arrival_rate=rate)(dt)
 
 
+def path_approach(position: np.ndarray, heading: float, point: np.ndarray, left: float, path: WaypointPath,
+                  radius: float, dt: np.ndarray) -> np.ndarray:
+    """A run from ``position`` through the own path's ``point`` at the path's speed, at times ``dt``
+    from now, slowing as the vehicle coasts only over the last of the way to the path's end, ``left``
+    beyond the point (0: to the point). A vehicle that cannot brake or move sideways does not park
+    beside a goal that points elsewhere (decisions D31), and one held up mid-path catches up at the
+    path's speed: a run that slowed to the point itself, a leash ahead, crawled at the coast rate
+    times the leash (1 m/s; D91, D-R2). Straight when the point is ahead of ``heading``; behind it,
+    the run first turns on a circle of ``radius`` towards the point's side until it points at it: a
+    straight run at pi from the heading left vehicles at rest at u = 0 a few metres from their goals
+    (D-R3)."""
+    ahead = np.asarray(point, dtype=float) - position
+    h = np.array([np.cos(heading), np.sin(heading)])
+    side = 1.0 if h[0] * ahead[1] - h[1] * ahead[0] >= 0 else -1.0  # +1: the point is on the left
+    centre = position + side * radius * np.array([-h[1], h[0]])
+    turn = 0.0  # the arc's angle
+    if ahead @ h < 0 and radius > 0 and np.linalg.norm(point - centre) > 1.01 * radius:
+        phi = np.linspace(0.0, 2 * np.pi, 721)  # up to where the arc's tangent points at the point
+        th = heading + side * phi
+        to = point - (centre + side * radius * np.column_stack([np.sin(th), -np.cos(th)]))
+        aims = np.cos(th) * to[:, 0] + np.sin(th) * to[:, 1] >= 0.9999 * np.linalg.norm(to, axis=1)
+        turn = float(phi[np.argmax(aims)])
+    th_end = heading + side * turn
+    start = centre + side * radius * np.array([np.sin(th_end), -np.cos(th_end)]) if turn else position
+    line = np.asarray(point, dtype=float) - start
+    far = max(float(np.linalg.norm(line)), 1e-9)
+    u = line / far
+    arc_len = radius * turn
+    profile = WaypointPath([[0.0, 0.0], [arc_len + far + left, 0.0]], path.speed, arrival_rate=path.arrival_rate)(dt)
+    s, v = profile[:, 0], profile[:, 3]
+    ta = heading + side * np.minimum(s, arc_len) / max(radius, 1e-9)
+    on_arc = s < arc_len
+    d = np.maximum(s - arc_len, 0.0)[:, None]
+    pos = np.where(on_arc[:, None], centre + side * radius * np.column_stack([np.sin(ta), -np.cos(ta)]), start + d * u)
+    th = np.where(on_arc, ta, np.arctan2(u[1], u[0]))
+    rate = np.where(on_arc, side * v / max(radius, 1e-9), 0.0)
+    return np.column_stack([pos, th, v * np.cos(th), v * np.sin(th), rate])
+
+
 def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.ndarray:
     """Shift goal headings by multiples of 2 pi to lie nearest ``theta_now``, continuous in time."""
     g = np.array(goal, dtype=float)
@@ -134,6 +175,11 @@ def unwrap_heading(goal: np.ndarray, theta_now: float, column: int = 2) -> np.nd
     th += 2 * np.pi * np.round((theta_now - th[0]) / (2 * np.pi))
     g[:, column] = th
     return g
+
+
+# An agent on its own path heads straight for the path's point when farther than this (m) from it
+# at the path's end; within it, the path's end holds.
+HOME_RADIUS = 0.25
 
 
 class PathClock:
@@ -157,6 +203,7 @@ class PathClock:
         self.leash = leash
         self.progress = 0.0  # path time of the point nearest to the vehicle
         self.waiting = False
+        self.left = np.inf  # the path length left at the path's time (m)
 
     def __call__(self, t: float, position: np.ndarray, path: WaypointPath) -> float:
         ahead = self.leash / path.speed
@@ -165,3 +212,20 @@ class PathClock:
         tau = min(t, self.progress + ahead)
         self.waiting = bool(np.linalg.norm(path(tau)[0, :2] - position) > self.leash)
         return tau
+
+    def goal(self, t: float, z0: np.ndarray, path: WaypointPath, dt: np.ndarray, radius: float,
+             clear: Callable[[np.ndarray], bool]) -> np.ndarray:
+        """The path at times ``dt`` from its time for a vehicle at ``z0`` (fleet coordinates), or a run
+        from the vehicle through the path's point (path_approach, turning back on ``radius``) while it
+        waits or once the path has ended for it: at its end, or with its nearest point there (one past
+        it too), before the path's slowing point gets there (decisions D66). The run goes on beyond the
+        point at the path's speed only where ``clear(point)`` (D-R2)."""
+        tau = self(t, z0[:2], path)
+        g = path(dt + tau)
+        self.left = path.remaining(tau)
+        left = path.remaining(max(tau, self.progress))
+        if (self.waiting or left < HOME_RADIUS) and np.linalg.norm(g[0, :2] - z0[:2]) > HOME_RADIUS:
+            # Head straight for the path's point: a vehicle without brakes or a sideways thrust cannot
+            # park beside a goal that points elsewhere (decisions D31).
+            g = path_approach(z0[:2], float(z0[2]), g[0, :2], left if clear(g[0, :2]) else 0.0, path, radius, dt)
+        return g
