@@ -78,8 +78,8 @@ class _Known:
 # separation penalty's margin (1 m) and room for the plan to deviate from its goal.
 CLEARANCE = 1.5
 # A neighbour this many R_min ahead of the own position may still meet the goal within a few horizons:
-# a held-up vehicle catches up at its path's speed only where none is that near (decisions D-R2); the
-# right of way relaxes fast only while every neighbour twice as near the own plan moves away (D-R1).
+# a held-up vehicle catches up at its path's speed only where none is that near (decisions D94); the
+# right of way relaxes fast only while every neighbour twice as near the own plan moves away (D93).
 MARGIN = 2 * CLEARANCE
 
 
@@ -161,7 +161,7 @@ class Agent:
         if cfg.reference is not None and self.path_clock is None:  # the leader's reference
             g = cfg.reference(times)
         elif cfg.reference is not None:  # the agent's own path; on beyond its point only with the way clear
-            # the homing run turns back at the turn-rate bound, at the path's speed, where no offset holds (D-R3)
+            # the homing run turns back at the turn-rate bound, at the path's speed, where no offset holds (D95)
             rate = cfg.model.turn_rate_max if self.right_of_way.offset == 0 else None
             g = self.path_clock.goal(t, z0, cfg.reference, times - t, cfg.reference.speed / rate if rate else 0.0,
                                      lambda p: self.right_of_way.offset == 0

@@ -136,10 +136,10 @@ def path_approach(position: np.ndarray, heading: float, point: np.ndarray, left:
     beyond the point (0: to the point). A vehicle that cannot brake or move sideways does not park
     beside a goal that points elsewhere (decisions D31), and one held up mid-path catches up at the
     path's speed: a run that slowed to the point itself, a leash ahead, crawled at the coast rate
-    times the leash (1 m/s; D91, D-R2). Straight when the point is ahead of ``heading``; behind it,
+    times the leash (1 m/s; D91, D94). Straight when the point is ahead of ``heading``; behind it,
     the run first turns on a circle of ``radius`` towards the point's side until it points at it: a
     straight run at pi from the heading left vehicles at rest at u = 0 a few metres from their goals
-    (D-R3)."""
+    (D95)."""
     ahead = np.asarray(point, dtype=float) - position
     h = np.array([np.cos(heading), np.sin(heading)])
     side = 1.0 if h[0] * ahead[1] - h[1] * ahead[0] >= 0 else -1.0  # +1: the point is on the left
@@ -219,7 +219,7 @@ class PathClock:
         from the vehicle through the path's point (path_approach, turning back on ``radius``) while it
         waits or once the path has ended for it: at its end, or with its nearest point there (one past
         it too), before the path's slowing point gets there (decisions D66). The run goes on beyond the
-        point at the path's speed only where ``clear(point)`` (D-R2)."""
+        point at the path's speed only where ``clear(point)`` (D94)."""
         tau = self(t, z0[:2], path)
         g = path(dt + tau)
         self.left = path.remaining(tau)

@@ -23,7 +23,7 @@ within ``margin`` of the own plan moves away from it (their closest approach
 is now). Relaxing fast everywhere brought vehicles
 back into the crowd sooner and into each other (decisions D91); relaxing at
 RELAX everywhere held offsets of 10-15 m for 20-30 s after the crossing had
-cleared (D-R1). The OCP, the potential and its bounds (the small-gain
+cleared (D93). The OCP, the potential and its bounds (the small-gain
 constants [5.93]) are untouched: only the goal the agent tracks moves, by
 at most RANGE units.
 """
@@ -35,7 +35,7 @@ import numpy as np
 RANGE = 3.0  # the largest offset, in units, against one neighbour
 CROWD_RANGE = 1.0  # against two or more (a roundabout; 3 made the swap of eight dash and circle, D51)
 RELAX = 0.5  # m/s: how fast the offset shrinks once a smaller one clears
-RELAX_FAST = 2.0  # m/s: once every neighbour near the own plan moves away from it (D-R1)
+RELAX_FAST = 2.0  # m/s: once every neighbour near the own plan moves away from it (D93)
 
 
 def keep_right(goal: np.ndarray, offset: float) -> np.ndarray:
@@ -91,7 +91,7 @@ class RightOfWay:
         agent's last plan at the goal's steps."""
         need = clearing_offset(goal, neighbours, active, self.position, self.clearance, self.unit)
         fast = max(self.offset - RELAX_FAST * dt, 0.0)
-        if need <= fast and all_apart(own, neighbours, active, self.position, self.margin):
+        if self.offset > 0 and need <= fast and all_apart(own, neighbours, active, self.position, self.margin):
             self.offset = min(fast, cap)
         else:
             self.offset = min(max(need, self.offset - RELAX * dt), cap)

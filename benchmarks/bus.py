@@ -14,7 +14,7 @@ CRC, a keyed run's without: the tag covers it), in alternating blocks, so that a
 affects both alike; the ratios of neighbouring blocks (p10-p90) show how far
 the load moved them. A third variant in the same blocks, the keyed path's
 packet work and its two bare tags with no framing around them, is the floor
-the authenticated path cannot go under with this MAC (decisions D-A1).
+the authenticated path cannot go under with this MAC (decisions D92).
 """
 
 from __future__ import annotations

@@ -70,7 +70,7 @@ _pack, _unpack, _blake2b, _now, _same = _HEADER.pack, _HEADER.unpack_from, hashl
 def prekeyed(key: bytes, key_expr: str):
     """BLAKE2b keyed with the run key that has absorbed the key expression and a NUL: copied per frame,
     which skips building a keyed hash (measured 1.13 -> 0.80 us a tag). hashlib's BLAKE2b keeps up to two
-    blocks unhashed, so the key's block is compressed at every frame all the same (decisions D-A1)."""
+    blocks unhashed, so the key's block is compressed at every frame all the same (decisions D92)."""
     return _blake2b(key_expr.encode() + b"\0", key=key, digest_size=TAG_BYTES)
 
 

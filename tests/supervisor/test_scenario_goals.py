@@ -152,7 +152,7 @@ def test_a_vehicle_past_its_path_end_heads_back_before_the_path_point_gets_there
     """swap8's agent 1 flies west from (20, 0) to (-20, 0). 2 m past the end while its path's point,
     slowing as the AUV coasts, is still 1 m short of it: its goal heads back east to the point (D66),
     not west along the path, which it could not turn out of without thrusting away; it starts along
-    the vehicle's heading and turns back on a circle (D-R3), not at pi from the heading."""
+    the vehicle's heading and turns back on a circle (D95), not at pi from the heading."""
     swap = load_fleet("scenarios/swap8.toml")
     agent = Agent(agent_config(swap, 1, "tcp/127.0.0.1:1", "r"))
     path = agent.cfg.reference
