@@ -107,9 +107,8 @@ class Agent:
         self.rejections = Rejections(log, f"agent {cfg.id}")  # refused messages, by kind and sender
         self.seq = 0
         self.path_clock = PathClock(cfg.leash) if cfg.leash is not None else None
-        self.r_min = cfg.collision.r_min
-        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * self.r_min, tuple(cfg.model.position),
-                                       2 * MARGIN * self.r_min)
+        r_min = cfg.collision.r_min
+        self.right_of_way = RightOfWay(cfg.keep_right, CLEARANCE * r_min, tuple(cfg.model.position), 2 * MARGIN * r_min)
         self.plan: np.ndarray | None = None  # the last plan's outputs, shifted to the next step
 
     def receive(self, data: bytes, now: float) -> None:
@@ -161,11 +160,13 @@ class Agent:
         if cfg.reference is not None and self.path_clock is None:  # the leader's reference
             g = cfg.reference(times)
         elif cfg.reference is not None:  # the agent's own path; on beyond its point only with the way clear
-            # the homing run turns back at the turn-rate bound, at the path's speed, where no offset holds (D95)
-            rate = cfg.model.turn_rate_max if self.right_of_way.offset == 0 else None
-            g = self.path_clock.goal(t, z0, cfg.reference, times - t, cfg.reference.speed / rate if rate else 0.0,
-                                     lambda p: self.right_of_way.offset == 0
-                                     and way_clear(z0[:2], p, nearby, MARGIN * self.r_min))
+            # where no offset holds, the homing run turns back at the turn-rate bound at the path's speed (D95)
+            # and catches up with the way ahead clear (D94)
+            free = self.right_of_way.offset == 0
+            radius = cfg.reference.speed / cfg.model.turn_rate_max if free else 0.0
+            reach = MARGIN * cfg.collision.r_min
+            g = self.path_clock.goal(t, z0, cfg.reference, times - t, radius,
+                                     lambda p: free and way_clear(z0[:2], p, nearby, reach))
         elif self.leader_plan is not None:  # the leader's plan, shifted to our slot (decisions D11)
             g, _ = resample(self.leader_plan.traj, times)
             g = g.copy()
