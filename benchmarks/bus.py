@@ -14,7 +14,8 @@ CRC, a keyed run's without: the tag covers it), in alternating blocks, so that a
 affects both alike; the ratios of neighbouring blocks (p10-p90) show how far
 the load moved them. A third variant in the same blocks, the keyed path's
 packet work and its two bare tags with no framing around them, is the floor
-the authenticated path cannot go under with this MAC (decisions D92).
+the authenticated path cannot go under with this MAC (decisions D92; since D99 the envelope's own
+compiled BLAKE2b, one call a tag).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 
 from benchmarks.trajectories import auv_plans
 from bus.codecs import codec_from_spec
-from bus.envelope import TAG_BYTES, EnvelopeError, Opener, Sealer, prekeyed
+from bus.envelope import TAG_BYTES, EnvelopeError, Opener, Prekeyed, Sealer
 from bus.keys import RunKeys
 from bus.packet import Packet, Plan, decode_packet, encode_packet
 from bus.run_key import read_key_file, write_key_file
@@ -96,17 +97,13 @@ def auth_overhead(plan: Plan, key: bytes) -> dict:
 
     # The floor under `sealed`: its packet work and its two tags (the sender's, the receiver's) over a frame
     # of its size, with none of the envelope's framing (seq, clock, header, slices, compare, replay check).
-    keyed = prekeyed(key, key_expr)
+    keyed = Prekeyed(key, key_expr)
     covered = sealer.seal(key_expr, encode_packet(Packet(agent_id=1, seq=0, plan=plan), tagged=True))[:-TAG_BYTES]
 
     def floor(k: int) -> None:
         decode_packet(encode_packet(Packet(agent_id=1, seq=k, plan=plan), tagged=True), tagged=True)
-        h = keyed.copy()
-        h.update(covered)
-        h.digest()
-        h = keyed.copy()
-        h.update(covered)
-        h.digest()
+        keyed.tag(covered)
+        keyed.tag(covered)
 
     times: dict[str, list[float]] = {"plain": [], "sealed": [], "floor": []}
     variants = (("plain", plain), ("sealed", sealed), ("floor", floor))

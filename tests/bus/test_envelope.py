@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import random
 import struct
 import time
 
@@ -12,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bus.envelope import REPLAY_WINDOW_S, TAG_BYTES, EnvelopeError, Opener, Refusal, Sealer
+from bus.envelope import REPLAY_WINDOW_S, TAG_BYTES, EnvelopeError, Opener, Prekeyed, Refusal, Sealer
 from tests.helpers import corrupt
 
 KEY = os.urandom(32)
@@ -143,3 +144,113 @@ def test_key_files(tmp_path):
     (tmp_path / "short.key").write_text("00ff\n")
     with pytest.raises(ValueError, match="short.key: run key: 2 bytes"):
         read_key_file(tmp_path / "short.key")
+
+
+# Key expressions whose prefix (the key expression and its NUL) ends before, at and after a block's end.
+KEY_EXPRS = (KEY_EXPR, "k" * 126, "k" * 127, "k" * 128, "dnmpc/run/plan/" + "é" * 150)
+
+
+def reference_tag(key: bytes, key_expr: str, covered: bytes) -> bytes:
+    """D3's tag as hashlib computes it: the oracle for the compiled BLAKE2b."""
+    return hashlib.blake2b(key_expr.encode() + b"\0" + covered, key=key, digest_size=TAG_BYTES).digest()
+
+
+def test_the_compiled_tag_is_hashlibs_at_every_length_and_key_size():
+    """Frames of every length 0..400 (each block boundary of the frame, and of prefix plus frame, passes) under
+    keys of every size 16..64 and key expressions ending on either side of a block's end."""
+    rng = random.Random(11)
+    for key_expr in KEY_EXPRS:
+        for n in range(401):
+            key = rng.randbytes(16 + n % 49)
+            frame = rng.randbytes(n)
+            assert Prekeyed(key, key_expr).tag(frame) == reference_tag(key, key_expr, frame), (key_expr, n)
+
+
+def old_seal(key: bytes, key_expr: str, seq: int, message: bytes) -> bytes:
+    """A frame as the Python envelope before D99 sealed it: struct header, hashlib's keyed BLAKE2b."""
+    frame = struct.pack(">2sBBQ", b"DE", 1, 1, seq) + message
+    return frame + reference_tag(key, key_expr, frame)
+
+
+def test_frames_cross_between_the_python_envelope_and_the_compiled_one():
+    rng = random.Random(12)
+    opener = Opener(KEY)
+    for n in range(0, 400, 7):
+        key_expr, message = KEY_EXPRS[n % len(KEY_EXPRS)], rng.randbytes(n)
+        # the old sealer's frame opens with the compiled opener
+        assert opener.open(key_expr, old_seal(KEY, key_expr, time.time_ns() // 1000 + n, message)) == message
+        # the compiled sealer's frame is the old one's: same header, same tag over it
+        frame = Sealer(KEY).seal(key_expr, message)
+        (seq,) = struct.unpack_from(">Q", frame, 4)
+        assert frame == old_seal(KEY, key_expr, seq, message)
+        assert abs(seq / 1e6 - time.time()) < 1.0  # a stamp of the wall clock in microseconds
+
+
+def test_seq_is_the_clock_in_microseconds_and_rises_by_one_at_least():
+    sealer = Sealer(KEY)
+    seqs = [struct.unpack_from(">Q", sealer.seal(KEY_EXPR, b""), 4)[0] for _ in range(1000)]
+    assert all(b > a for a, b in zip(seqs, seqs[1:], strict=False))
+    sealer._seq = seqs[-1] + 10**9  # a clock that stepped back by 1000 s: seq goes on from the last
+    assert struct.unpack_from(">Q", sealer.seal(KEY_EXPR, b""), 4)[0] == seqs[-1] + 10**9 + 1
+
+
+def refusal_text(opener: Opener, key_expr: str, frame: bytes) -> tuple[Refusal, str]:
+    with pytest.raises(EnvelopeError) as exc:
+        opener.open(key_expr, frame)
+    return exc.value.reason, str(exc.value)
+
+
+def test_each_refusal_has_its_kind_and_one_line():
+    stamp = time.time_ns() // 1000
+    frame = old_seal(KEY, KEY_EXPR, stamp, b"m")
+    opener = Opener(KEY)
+    assert refusal_text(opener, KEY_EXPR, frame[:11]) == (Refusal.malformed, "envelope: truncated (11 bytes)")
+    assert refusal_text(opener, KEY_EXPR, frame[:27]) == (Refusal.malformed, "envelope: truncated tag")
+    assert refusal_text(opener, KEY_EXPR, b"XY\x01\x01" + frame[4:]) == (
+        Refusal.malformed, "envelope: bad header b'XY\\x01\\x01'")
+    assert refusal_text(opener, KEY_EXPR, frame[:-1] + bytes([frame[-1] ^ 1])) == (
+        Refusal.forged, "envelope: tag does not verify under the run key")
+    assert refusal_text(opener, KEY_EXPR, Sealer(None).seal(KEY_EXPR, b"m")) == (
+        Refusal.forged, "envelope: untagged frame where the run key is required")
+    old = old_seal(KEY, KEY_EXPR, 1_500_000_000_123_456, b"m")
+    assert refusal_text(opener, KEY_EXPR, old) == (
+        Refusal.stale, "envelope: stamp 1500000000.123 s is outside the 60 s window of this receiver's clock")
+    long_expr = "dnmpc/" + "x" * 100
+    assert opener.open(long_expr, old_seal(KEY, long_expr, stamp, b"m")) == b"m"
+    assert refusal_text(opener, long_expr, old_seal(KEY, long_expr, stamp, b"m")) == (
+        Refusal.replayed, f"envelope: seq {stamp} already seen on {long_expr[:80]}")
+
+
+FUZZ_FRAME = old_seal(KEY, KEY_EXPR, time.time_ns() // 1000 + 10**6, bytes(range(256)) + bytes(80))  # 336 covered
+
+
+def test_every_truncation_and_bit_flip_of_a_frame_is_refused():
+    """All 363 truncations and 2,912 single-bit flips of a bench-sized frame: each raises EnvelopeError, none
+    is accepted, none crashes (the compiled opener reads the network's bytes)."""
+    opener = Opener(KEY)
+    for n in range(len(FUZZ_FRAME)):
+        with pytest.raises(EnvelopeError):
+            opener.open(KEY_EXPR, FUZZ_FRAME[:n])
+    for bit in range(8 * len(FUZZ_FRAME)):
+        frame = bytearray(FUZZ_FRAME)
+        frame[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(EnvelopeError):
+            opener.open(KEY_EXPR, bytes(frame))
+    assert opener.open(KEY_EXPR, FUZZ_FRAME) == FUZZ_FRAME[12:-TAG_BYTES]  # nothing above moved its state
+
+
+@settings(max_examples=1000, deadline=None)
+@given(head=st.sampled_from([b"", b"DE", b"DE\x01\x01", b"DE\x01\x00"]), body=st.binary(max_size=600),
+       keyed=st.booleans())
+def test_random_bytes_open_to_a_refusal_or_their_own_message(head, body, keyed):
+    """Random bytes, most behind a valid header so that the opener reads on: a keyed opener refuses every one
+    (a tag cannot be guessed); an unkeyed one refuses or returns exactly the bytes between header and tag."""
+    data = head + body
+    opener = Opener(KEY if keyed else None, window_s=1e12)  # the stamp window passes random seqs on
+    try:
+        message = opener.open(KEY_EXPR, data)
+    except EnvelopeError as exc:
+        assert exc.reason in (Refusal.malformed, Refusal.forged, Refusal.stale)
+        return
+    assert not keyed
+    assert message == (data[12:-TAG_BYTES] if data[:4] == b"DE\x01\x01" else data[12:])
