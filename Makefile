@@ -9,7 +9,8 @@ unexport PYTHONDONTWRITEBYTECODE
 
 .PHONY: demo test lint bench clean
 
-$(STAMP): pyproject.toml constraints.txt
+# The envelope's C source too: pip install -e builds bus/_envelope*.so in place from it.
+$(STAMP): pyproject.toml setup.py constraints.txt bus/_envelope.c
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
 	# torch is pinned to the CPU build that lies on this machine's disk;
@@ -44,4 +45,4 @@ bench: $(STAMP)
 	else echo "bench cluster skipped: needs root (network namespaces)"; fi
 
 clean:
-	rm -rf .venv build *.egg-info
+	rm -rf .venv build *.egg-info bus/_envelope*.so
