@@ -258,8 +258,12 @@ static int key_arg(PyObject *key, int none_allowed)
 {
     if (key == Py_None && none_allowed)
         return 0;
-    if (!PyBytes_Check(key) || PyBytes_GET_SIZE(key) < 1 || PyBytes_GET_SIZE(key) > MAX_KEY_BYTES) {
-        PyErr_Format(PyExc_ValueError, "envelope key: bytes of 1 to %d, not %R", MAX_KEY_BYTES, key);
+    if (!PyBytes_Check(key)) {
+        PyErr_Format(PyExc_TypeError, "envelope key: bytes, not %.80s", Py_TYPE(key)->tp_name);
+        return -1;
+    }
+    if (PyBytes_GET_SIZE(key) < 1 || PyBytes_GET_SIZE(key) > MAX_KEY_BYTES) {  /* its length only: it is secret */
+        PyErr_Format(PyExc_ValueError, "envelope key: %zd bytes; 1 to %d", PyBytes_GET_SIZE(key), MAX_KEY_BYTES);
         return -1;
     }
     return 0;
@@ -368,21 +372,23 @@ static PyObject *Sealer_seal(Sealer *self, PyObject *const *args, Py_ssize_t nar
     PyObject *key_expr = args[0], *out = NULL;
     if (key_expr_arg(key_expr) < 0)
         return NULL;
-    Prekeyed *keyed = NULL;
+    Prekeyed *keyed = NULL;  /* a reference of our own: nothing below depends on the dict keeping it */
     if (self->key != NULL) {
-        keyed = (Prekeyed *)PyDict_GetItemWithError(self->keyed, key_expr);  /* borrowed; only ours go in */
-        if (keyed == NULL) {
-            if (PyErr_Occurred() || (keyed = prekeyed_new(self->key, key_expr)) == NULL)
-                return NULL;
-            int stored = PyDict_SetItem(self->keyed, key_expr, (PyObject *)keyed);
-            Py_DECREF(keyed);  /* the dict holds it */
-            if (stored < 0)
-                return NULL;
+        keyed = (Prekeyed *)PyDict_GetItemWithError(self->keyed, key_expr);  /* only ours go in */
+        if (keyed != NULL)
+            Py_INCREF(keyed);
+        else if (PyErr_Occurred() || (keyed = prekeyed_new(self->key, key_expr)) == NULL)
+            return NULL;
+        else if (PyDict_SetItem(self->keyed, key_expr, (PyObject *)keyed) < 0) {
+            Py_DECREF(keyed);
+            return NULL;
         }
     }
     Py_buffer view;
-    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0)
+    if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0) {
+        Py_XDECREF(keyed);
         return NULL;
+    }
     struct timespec ts;
     if (view.len > PY_SSIZE_T_MAX - HEADER_BYTES - TAG_BYTES) {
         PyErr_SetString(PyExc_OverflowError, "seal: message too long");
@@ -414,6 +420,7 @@ static PyObject *Sealer_seal(Sealer *self, PyObject *const *args, Py_ssize_t nar
     self->seq = seq;
 done:
     PyBuffer_Release(&view);
+    Py_XDECREF(keyed);
     return out;
 }
 
@@ -553,6 +560,7 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
     Py_buffer view;
     if (PyObject_GetBuffer(args[1], &view, PyBUF_SIMPLE) < 0)
         return NULL;
+    Heard *heard = NULL;
     const uint8_t *p = view.buf;
     Py_ssize_t n = view.len, end;
     if (n < HEADER_BYTES) {
@@ -561,9 +569,11 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
     }
     uint32_t head = (uint32_t)(load64be(p) >> 32);
     uint64_t seq = load64be(p + 4);
-    Heard *heard = (Heard *)PyDict_GetItemWithError(self->heard, key_expr);  /* borrowed; only ours go in */
+    /* a reference of our own (only ours go in): nothing below depends on the dict keeping it */
+    heard = (Heard *)PyDict_GetItemWithError(self->heard, key_expr);
     if (heard == NULL && PyErr_Occurred())
         goto done;
+    Py_XINCREF(heard);
     mac_t mac;  /* the key expression's pre-keyed state: heard's, or computed for a first frame */
     if (head == TAGGED) {
         end = n - TAG_BYTES;
@@ -624,6 +634,7 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
     out = PyBytes_FromStringAndSize((const char *)p + HEADER_BYTES, end - HEADER_BYTES);
 done:
     PyBuffer_Release(&view);
+    Py_XDECREF(heard);
     return out;
 }
 

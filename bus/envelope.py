@@ -73,7 +73,8 @@ def check_key(key: bytes) -> bytes:
 
 class Sealer(_envelope.Sealer):
     """Wraps a process's outgoing messages: ``seal(key_expr, message) -> bytes``, the frame. One per
-    process; a call holds the GIL from start to end, so the seq is never handed out twice."""
+    process; seq is read and advanced inside the one C call, with nothing between that lets another
+    thread run, so threads that share a sealer never send the same seq."""
 
     __slots__ = ()
 
@@ -88,4 +89,4 @@ class Opener(_envelope.Opener):
     __slots__ = ()
 
     def __init__(self, key: bytes | None, window_s: float = REPLAY_WINDOW_S):
-        super().__init__(None if key is None else check_key(key), float(window_s))
+        super().__init__(None if key is None else check_key(key), window_s)
