@@ -221,22 +221,21 @@ def test_each_refusal_has_its_kind_and_one_line():
         Refusal.replayed, f"envelope: seq {stamp} already seen on {long_expr[:80]}")
 
 
-FUZZ_FRAME = old_seal(KEY, KEY_EXPR, time.time_ns() // 1000 + 10**6, bytes(range(256)) + bytes(80))  # 336 covered
-
-
 def test_every_truncation_and_bit_flip_of_a_frame_is_refused():
-    """All 363 truncations and 2,912 single-bit flips of a bench-sized frame: each raises EnvelopeError, none
-    is accepted, none crashes (the compiled opener reads the network's bytes)."""
+    """All 352 truncations and 2,816 single-bit flips of a frame of the bench's size (a 324-byte packet): each
+    raises EnvelopeError, none is accepted, none crashes (the compiled opener reads the network's bytes)."""
+    good = old_seal(KEY, KEY_EXPR, time.time_ns() // 1000, bytes(range(256)) + bytes(68))
+    assert len(good) == 12 + 324 + TAG_BYTES
     opener = Opener(KEY)
-    for n in range(len(FUZZ_FRAME)):
+    for n in range(len(good)):
         with pytest.raises(EnvelopeError):
-            opener.open(KEY_EXPR, FUZZ_FRAME[:n])
-    for bit in range(8 * len(FUZZ_FRAME)):
-        frame = bytearray(FUZZ_FRAME)
+            opener.open(KEY_EXPR, good[:n])
+    for bit in range(8 * len(good)):
+        frame = bytearray(good)
         frame[bit // 8] ^= 1 << (bit % 8)
         with pytest.raises(EnvelopeError):
             opener.open(KEY_EXPR, bytes(frame))
-    assert opener.open(KEY_EXPR, FUZZ_FRAME) == FUZZ_FRAME[12:-TAG_BYTES]  # nothing above moved its state
+    assert opener.open(KEY_EXPR, good) == good[12:-TAG_BYTES]  # nothing above moved its state
 
 
 @settings(max_examples=1000, deadline=None)
