@@ -25,7 +25,7 @@
 #include <time.h>
 
 #define BLOCK 128
-#define TAG_BYTES 16
+#define TAG_BYTES 16  /* BLAKE2b-128: forging needs 2^128 tries; half the bytes of HMAC-SHA256, faster to compute */
 #define MAX_KEY_BYTES 64 /* BLAKE2b's bound: the key fills at most half of its own block */
 #define HEADER_BYTES 12  /* magic, version, flags, seq */
 #define TAGGED 0x44450101u   /* "DE", version 1, flags TAGGED: one compare tells a tagged frame of this version */
