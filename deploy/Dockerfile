@@ -16,6 +16,7 @@ COPY bus bus
 COPY agents agents
 COPY supervisor supervisor
 COPY benchmarks benchmarks
+COPY dnmpc dnmpc
 RUN pip wheel --no-cache-dir --no-deps --wheel-dir /wheels .
 
 FROM python:3.11.11-slim-bookworm

@@ -6,8 +6,12 @@ from __future__ import annotations
 import hashlib
 import os
 import random
+import shutil
 import struct
+import subprocess
+import sysconfig
 import time
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -253,3 +257,13 @@ def test_random_bytes_open_to_a_refusal_or_their_own_message(head, body, keyed):
         return
     assert not keyed
     assert message == (data[12:-TAG_BYTES] if data[:4] == b"DE\x01\x01" else data[12:])
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc (the install built the module with another compiler)")
+def test_the_compiled_envelope_has_no_warning():
+    """setup.py shows warnings without failing an install; here any warning fails: the code parses frames
+    from the network."""
+    source = Path(__file__).resolve().parents[2] / "bus" / "_envelope.c"
+    cc = subprocess.run(["gcc", "-fsyntax-only", "-O2", "-Wall", "-Wextra", "-Werror",
+                         f"-I{sysconfig.get_paths()['include']}", str(source)], capture_output=True, text=True)
+    assert cc.returncode == 0, cc.stderr

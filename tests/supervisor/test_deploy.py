@@ -8,6 +8,7 @@ import json
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -180,6 +181,13 @@ def test_container_image_is_pinned_and_unprivileged():
     assert "-c constraints.txt" in text
     user = re.findall(r"^USER (\S+)", text, re.M)
     assert user and user[-1] not in ("root", "0")
+
+
+def test_container_image_builds_every_package_of_the_project():
+    text = (DEPLOY / "Dockerfile").read_text()
+    listed = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]["include"]
+    copied = set(re.findall(r"^COPY (\w+) \1$", text, re.M))
+    assert {p.rstrip("*") for p in listed} <= copied, copied  # a package the wheel lists but the image lacks
 
 
 def test_sweep_emits_an_indexed_job_of_every_cell(tmp_path, monkeypatch):
