@@ -454,8 +454,8 @@ static PyTypeObject SealerType = {
 /* What an opener knows of a key expression it accepted a frame on. */
 typedef struct {
     PyObject_HEAD
-    mac_t mac;  /* valid when keyed */
-    int keyed;
+    mac_t mac;  /* its pre-keyed state; set only in a keyed opener, whose every entry is keyed (a new key
+                 * clears the entries) */
     uint64_t last;  /* the last seq accepted */
 } Heard;
 
@@ -574,7 +574,7 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
     if (heard == NULL && PyErr_Occurred())
         goto done;
     Py_XINCREF(heard);
-    mac_t mac;  /* the key expression's pre-keyed state: heard's, or computed for a first frame */
+    mac_t mac;  /* a first frame's pre-keyed state, computed here; a known key expression's is heard's */
     if (head == TAGGED) {
         end = n - TAG_BYTES;
         if (end < HEADER_BYTES) {
@@ -583,11 +583,9 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
         }
         if (self->key != NULL) {
             uint8_t tag[TAG_BYTES];
-            if (heard != NULL && heard->keyed)
-                mac = heard->mac;
-            else if (mac_prekey(&mac, self->key, key_expr) < 0)
+            if (heard == NULL && mac_prekey(&mac, self->key, key_expr) < 0)
                 goto done;
-            mac_tag(&mac, p, (size_t)end, tag);
+            mac_tag(heard != NULL ? &heard->mac : &mac, p, (size_t)end, tag);  /* copies the state itself */
             if (!same_tag(tag, p + end)) {
                 refuse(FORGED, PyUnicode_FromString("envelope: tag does not verify under the run key"));
                 goto done;
@@ -616,8 +614,7 @@ static PyObject *Opener_open(Opener *self, PyObject *const *args, Py_ssize_t nar
         Heard *entry = PyObject_New(Heard, &HeardType);
         if (entry == NULL)
             goto done;
-        entry->keyed = self->key != NULL;
-        if (entry->keyed)
+        if (self->key != NULL)
             entry->mac = mac;
         entry->last = seq;
         int stored = PyDict_SetItem(self->heard, key_expr, (PyObject *)entry);
@@ -692,8 +689,7 @@ PyMODINIT_FUNC PyInit__envelope(void)
     if (PyModule_AddObjectRef(module, "Prekeyed", (PyObject *)&PrekeyedType) < 0 ||
         PyModule_AddObjectRef(module, "Sealer", (PyObject *)&SealerType) < 0 ||
         PyModule_AddObjectRef(module, "Opener", (PyObject *)&OpenerType) < 0 ||
-        PyModule_AddIntConstant(module, "TAG_BYTES", TAG_BYTES) < 0 ||
-        PyModule_AddIntConstant(module, "HEADER_BYTES", HEADER_BYTES) < 0) {
+        PyModule_AddIntConstant(module, "TAG_BYTES", TAG_BYTES) < 0) {
         Py_DECREF(module);
         return NULL;
     }

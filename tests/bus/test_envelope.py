@@ -121,16 +121,20 @@ def test_header_fields_are_under_the_tag():
     assert refusal(Opener(KEY), KEY_EXPR, bytes(frame)) is Refusal.forged
 
 
+def reference_tag(key: bytes, key_expr: str, covered: bytes) -> bytes:
+    """D3's tag as hashlib computes it: the oracle for the compiled BLAKE2b."""
+    return hashlib.blake2b(key_expr.encode() + b"\0" + covered, key=key, digest_size=TAG_BYTES).digest()
+
+
 def test_the_tag_is_keyed_blake2b_over_the_key_expression_and_the_frame():
-    """D3's tag, computed in one call of hashlib's keyed BLAKE2b-128: the sealer's copies of its pre-keyed hash
-    (the key expression absorbed once) give the same bytes, on each key expression and at every frame."""
+    """D3's tag, computed in one call of hashlib's keyed BLAKE2b-128: the sealer's pre-keyed states (the key
+    expression absorbed once) give the same bytes, on each key expression and at every frame."""
     sealer = Sealer(KEY)
     for key_expr, message in ((KEY_EXPR, b"x" * 300), ("dnmpc/run/plan/2", b""), (KEY_EXPR, b"y" * 129)):
         frame = sealer.seal(key_expr, message)
         covered = frame[:-TAG_BYTES]
         assert covered[:4] == b"DE\x01\x01" and covered[12:] == message
-        tag = hashlib.blake2b(key_expr.encode() + b"\0" + covered, key=KEY, digest_size=16).digest()
-        assert frame[-TAG_BYTES:] == tag
+        assert frame[-TAG_BYTES:] == reference_tag(KEY, key_expr, covered)
 
 
 def test_key_files(tmp_path):
@@ -152,11 +156,6 @@ def test_key_files(tmp_path):
 
 # Key expressions whose prefix (the key expression and its NUL) ends before, at and after a block's end.
 KEY_EXPRS = (KEY_EXPR, "k" * 126, "k" * 127, "k" * 128, "dnmpc/run/plan/" + "é" * 150)
-
-
-def reference_tag(key: bytes, key_expr: str, covered: bytes) -> bytes:
-    """D3's tag as hashlib computes it: the oracle for the compiled BLAKE2b."""
-    return hashlib.blake2b(key_expr.encode() + b"\0" + covered, key=key, digest_size=TAG_BYTES).digest()
 
 
 def test_the_compiled_tag_is_hashlibs_at_every_length_and_key_size():
